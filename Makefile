@@ -17,7 +17,7 @@ compile: $(VENV)/.installed
 ifeq ($(strip $(SPECS)),)
 	@echo "no specs in specs/ to compile"
 else
-	$(SYNTH) compile $(SPECS) --out build
+	$(SYNTH) compile $(SPECS) --out build --jobs 2
 endif
 
 verify: $(VENV)/.installed

@@ -1,0 +1,18 @@
+"""Controller families. A new family is one module here and one line in :data:`REGISTRY`."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from . import pid
+
+__all__ = ["REGISTRY", "get_family"]
+
+REGISTRY = {
+    "pid": SimpleNamespace(name="pid", config_model=pid.PIDConfig, synthesize=pid.synthesize,
+                           reference_design=pid.reference_design),
+}
+
+
+def get_family(name: str):
+    """The family registered as ``name``."""
+    return REGISTRY[name]

@@ -79,7 +79,7 @@ def read_yaml(path: str | Path, error_cls: type[InputError] = InputError) -> Any
             if isinstance(ev, (ScalarEvent, MappingStartEvent, SequenceStartEvent)):
                 nodes += 1
                 if getattr(ev, "anchor", None):
-                    raise error_cls("YAML anchors (&name) are not allowed in this file",
+                    raise error_cls("YAML anchors and aliases (&name, *name) are not allowed in this file; write the value out",
                                     _loc(spath, ev.start_mark))
                 tag = getattr(ev, "tag", None)
                 if tag not in _SAFE_TAGS:

@@ -1,0 +1,38 @@
+# EAP strip blocked-force loop: a PID in the form (6-1), +/-7 V.
+description: >-
+  EAP tip force with the requirements of Section 6.2.3 ("the same design specification as the
+  IPMC fingers"): 100 uN and 1 mN steps (Figs. 6-11, 6-12) and the grasp profile of Fig. 6-13.
+plant: eap-force
+controller:
+  family: pid
+  form: zoh
+  derivative_filter: 0.01 s
+  anti_windup: 0.05          # Ka, N/V
+actuator: {min: -7 V, max: 7 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-1mN
+    duration: 20 s
+    reference: [{at: 1 s, value: 1 mN}]
+  - name: step-100uN
+    duration: 20 s
+    reference: [{at: 1 s, value: 100 uN}]
+  - name: grasp-profile
+    duration: 48 s
+    reference:
+      - {at: 18 s, value: 100 uN}
+      - {at: 28 s, value: 1 mN}
+      - {at: 38 s, value: 500 uN}
+objective: fastest_settling
+compare_with:
+  name: "EAP force PID (6-3)"
+  source: "Yun (2006), eq. (6-3), line 1163"
+  num: [690.9, 111.9, -779.3]
+  den: [1, -1.67, 0.6703]
+  note: "As printed; the rounded denominator's integrator pole sits at 0.99909."

@@ -1,0 +1,282 @@
+"""The ``synth`` command line: a thin layer over :mod:`synth.pipeline` and the analysis modules.
+
+Exit status: 0 success, 1 a spec that was compiled or verified but not met,
+2 invalid input (one message on stderr, no traceback unless ``--debug``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+
+from .errors import InputError, SynthError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        raise InputError(f"{self.prog}: {message}")
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        raise InputError(f"--{what}: expected numbers separated by spaces, found {text!r}") from None
+    if not vals:
+        raise InputError(f"--{what}: expected at least one coefficient")
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"--{what}: coefficients must be finite")
+    return vals
+
+
+def _jsonable(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def cmd_plants(args) -> int:
+    from .plant.model import list_plants, load_plant
+    names = [args.name] if args.name else list_plants()
+    plants = [load_plant(n) for n in names]
+    if args.json:
+        out = []
+        for p in plants:
+            out.append({
+                "name": p.name, "description": p.description, "quantity": p.quantity, "Ts": p.Ts,
+                "input_unit": p.input_unit, "output_unit": p.output_unit, "form_used": p.form_used,
+                "use_reason": p.use_reason,
+                "num": [float(v) for v in p.num], "den": [float(v) for v in p.den],
+                "poles": [[float(z.real), float(z.imag)] for z in p.sys.poles()],
+                "zeros": [[float(z.real), float(z.imag)] for z in p.sys.zeros()],
+                "dc_gain": p.dc_gain, "identified_band_hz": list(p.band_hz), "source": p.provenance,
+                "sources": p.source, "notes": list(p.notes), "sha256": p.sha256,
+                "checks": [f.to_dict() for f in p.checks],
+            })
+        print(json.dumps(_jsonable(out if not args.name else out[0] if False else out), indent=2))
+        return 0
+    for p in plants:
+        print(f"{p.name:24s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "
+              f"DC {p.dc_gain:.4g}  band {p.band_hz[0]:g}-{p.band_hz[1]:g} Hz  form {p.form_used}")
+        if args.name:
+            print(f"  {p.description}\n  source: {p.provenance}\n  uses {p.form_used!r}: {p.use_reason}")
+            for n in p.notes:
+                print(f"  note: {n}")
+            for f in p.checks:
+                print(f"  [{f.severity}] {f.message}")
+        else:
+            bad = [f for f in p.checks if f.severity != "info"]
+            for f in bad:
+                print(f"    [{f.severity}] {f.message}")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from .analysis.loop import analyze_loop
+    from .plant.model import load_plant
+    p = load_plant(args.plant)
+    num = _floats(args.num, "num") if args.num is not None else [1.0]
+    den = _floats(args.den, "den") if args.den is not None else [1.0]
+    if (args.num is None) != (args.den is None):
+        raise InputError("--num and --den go together")
+    if den[0] == 0:
+        raise InputError("--den: the leading coefficient must be nonzero")
+    if len(num) > len(den):
+        raise InputError("--num/--den: the controller is improper (numerator degree above denominator degree)")
+    try:
+        a = analyze_loop(p.num, p.den, num, den, p.Ts, p.band_hz, settling_band_pct=args.band)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    d = a.to_dict()
+    d = {"plant": p.name, "Ts": p.Ts, "controller": {"num": num, "den": den}, **d}
+    if args.json:
+        print(json.dumps(_jsonable(d), indent=2))
+        return 0
+    print(f"loop C*G with plant {p.name} (Ts {p.Ts:g} s, identified band {p.band_hz[0]:g}-{p.band_hz[1]:g} Hz)")
+    print(f"  closed loop {'stable' if a.stable else 'UNSTABLE'}; max |pole| = "
+          f"{max(abs(z) for z in a.closed_loop_poles) if len(a.closed_loop_poles) else 0:.6f}")
+    m = a.margins
+    if m.crossovers:
+        for c in m.crossovers:
+            print(f"  gain crossover {c.hz:10.5g} Hz  phase margin {c.phase_margin_deg:8.2f} deg"
+                  f"{'' if c.in_band else '  (outside the identified band)'}")
+        print(f"  phase margin (smallest |PM|): {m.phase_margin_deg:.2f} deg at {m.gain_crossover_hz:.5g} Hz")
+    else:
+        print("  |L| never crosses 1: phase margin infinite")
+    if m.phase_crossovers:
+        for c in m.phase_crossovers:
+            print(f"  phase crossover {c.hz:9.5g} Hz  gain margin {c.gain_margin_db:8.2f} dB")
+    else:
+        print("  no phase crossover: gain margin infinite")
+    print(f"  peak sensitivity Ms = {m.peak_sensitivity:.4g} at {m.peak_sensitivity_hz:.4g} Hz; guarantees gain in "
+          f"[{m.disk_gain_margin[0]:.3g}, {m.disk_gain_margin[1]:.3g}] and phase +/- {m.disk_phase_margin_deg:.1f} deg")
+    if a.step is not None:
+        s = a.step
+        print(f"  unit step (unsaturated, {args.band:g} % band): overshoot {s.overshoot_pct:.2f} %, rise "
+              f"{s.rise_time_s:.4g} s, settling {s.settling_time_s:.4g} s, steady state {a.steady_state:.6g}")
+    return 0
+
+
+def cmd_schema(args) -> int:
+    from .spec.schema import Spec
+    from .plant.schema import PlantFile
+    model = PlantFile if args.plant else Spec
+    schema = model.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "synth plant file" if args.plant else "synth spec"
+    print(json.dumps(schema, indent=2))
+    return 0
+
+
+def _fmt(x, nd=3):
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
+
+
+def _compile_one(spec, out, controllers):
+    from .pipeline import compile_spec
+    try:
+        return compile_spec(spec, out, controllers, log=lambda s: print(f"{Path(spec).stem}: {s.strip()}", file=sys.stderr))
+    except InputError as exc:
+        return exc
+
+
+def _results(args):
+    """Compile every spec, in a process pool when --jobs > 1; yields (spec, result) in spec order."""
+    controllers = None if args.no_lock else args.controllers
+    if args.jobs <= 1 or len(args.specs) == 1:
+        for spec in args.specs:
+            print(f"compiling {spec}", file=sys.stderr)
+            yield spec, _compile_one(spec, args.out, controllers)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+    print(f"compiling {len(args.specs)} specs on {args.jobs} processes", file=sys.stderr)
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        futs = [pool.submit(_compile_one, spec, args.out, controllers) for spec in args.specs]
+        for spec, fut in zip(args.specs, futs):
+            yield spec, fut.result()
+
+
+def cmd_compile(args) -> int:
+    worst = 0
+    rows = []
+    if args.jobs < 1:
+        raise InputError("--jobs must be at least 1")
+    for spec, res in _results(args):
+        if isinstance(res, InputError):
+            print(f"error: {res}", file=sys.stderr)
+            worst = max(worst, 2)
+            rows.append({"spec": spec, "passed": False, "error": str(res)})
+            continue
+        c = res.certificate
+        summ = c["verification"]["summary"]
+        verdict = "PASS" if res.passed else ("INFEASIBLE (as expected)" if res.expected_infeasible_ok else "FAIL")
+        print(f"{spec}: {verdict}  settling {_fmt(summ['settling_time_s_worst'])} s, overshoot "
+              f"{_fmt(summ['overshoot_pct_worst'])} %, rise {_fmt(summ['rise_time_s_worst'])} s, PM "
+              f"{_fmt(summ['phase_margin_deg'])} deg, |u| <= {_fmt(summ['u_peak_V'])} V, solve {c['solver']['wall_s_total']:.2f} s")
+        for m in res.messages:
+            print(f"  {'diagnosis' if res.expected_infeasible_ok else 'not met'}: {m}")
+        comp = c.get("comparison")
+        if comp:
+            pub = comp["published"]
+            print(f"  vs {pub['name']} ({pub['source']}): " + ", ".join(
+                f"{r['metric'].replace('_worst', '')} {_fmt(r['design'])} vs {_fmt(r['published'])} {r['unit']}"
+                for r in comp["table"]) + ("" if pub["passed"] else f"; published controller fails {len(pub['failures'])} requirement(s)"))
+        print(f"  wrote {res.out_dir}/controller.json" + ("" if args.no_lock or not res.ok else
+                                                         f" and {args.controllers}/{Path(spec).stem}.json"))
+        if not res.ok:
+            worst = max(worst, 1)
+        rows.append({"spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
+                     "family": c.get("controller", {}).get("type"), **summ,
+                     "solve_s": c["solver"]["wall_s_total"], "not_met": res.messages})
+    if args.json:
+        print(json.dumps(_jsonable(rows), indent=2))
+    return worst
+
+
+def cmd_verify(args) -> int:
+    from .pipeline import verify_locked
+    worst = 0
+    for spec in args.specs:
+        try:
+            ok, msgs = verify_locked(spec, args.controllers)
+        except InputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            worst = 2
+            continue
+        print(f"{spec}: {'OK' if ok else 'FAILED'}")
+        for m in msgs:
+            print(f"  {m}")
+        if not ok:
+            worst = max(worst, 1)
+    return worst
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="synth", description="Declarative controller synthesis with exact closed-loop verification.")
+    p.add_argument("--debug", action="store_true", help="show Python tracebacks")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, required=True)
+    a = sub.add_parser("plants", help="list the plant library, or show one plant")
+    a.add_argument("name", nargs="?")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(fn=cmd_plants)
+    a = sub.add_parser("analyze", help="analyse the unity-feedback loop of a plant and a controller C(z) = num/den")
+    a.add_argument("plant")
+    a.add_argument("--num", help='controller numerator, descending powers of z, e.g. "0.66 0.02 -0.59"')
+    a.add_argument("--den", help='controller denominator, e.g. "1 0 -1"')
+    a.add_argument("--band", type=float, default=5.0, help="settling band, %% (default 5)")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(fn=cmd_analyze)
+    a = sub.add_parser("compile", help="design, verify and certify controllers from specs")
+    a.add_argument("specs", nargs="+")
+    a.add_argument("--out", default="build")
+    a.add_argument("--controllers", default="controllers", help="directory of the lock certificates")
+    a.add_argument("--no-lock", action="store_true", help="do not write the lock certificate")
+    a.add_argument("--json", action="store_true", help="print the summary as JSON")
+    a.add_argument("--jobs", "-j", type=int, default=1, help="compile specs in parallel on this many processes")
+    a.set_defaults(fn=cmd_compile)
+    a = sub.add_parser("verify", help="re-check checked-in certificates against the current specs and plants")
+    a.add_argument("specs", nargs="+")
+    a.add_argument("--controllers", default="controllers")
+    a.set_defaults(fn=cmd_verify)
+    a = sub.add_parser("schema", help="print the JSON Schema of spec files (or plant files)")
+    a.add_argument("--plant", action="store_true")
+    a.set_defaults(fn=cmd_schema)
+    return p
+
+
+def _on_term(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``synth`` console script."""
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv
+    signal.signal(signal.SIGTERM, _on_term)
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.fn(args) or 0)
+    except SynthError as exc:
+        if debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted: no output was left half-written", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,334 @@
+"""PID family: the dissertation's discrete PID forms, tuned by a CasADi NLP.
+
+Forms (error e to voltage u, sample time Ts, derivative filter T):
+
+* ``zoh`` -- eq. (6-1): C(z) = Kc (Kp + Ki Ts/(z-1) + Kd (z-1)/(T (z - a))), a = exp(-Ts/T);
+* ``tustin`` -- eq. (5-1) as printed: C(z) = Kc (Kp + Ki Ts/(z-1) + Kd (2/Ts)(z-1)/(z+1)).
+  (The printed coefficients put the integrator in forward-Euler form and only the
+  derivative in Tustin form; with Table 5-1's gains they reproduce (5-2), so the tool
+  implements (5-1) exactly as printed.)
+
+Both share one realisation with the integrator as a separate state, which is what
+back-calculation anti-windup needs: the integrator input is e + Ka (u - u_cmd), Ka in
+(output unit)/V as in Table 5-1.
+
+Synthesis (``method: nlp``): the gains are the variables of the NLP built by
+:mod:`synth.backends.casadi_nlp`; starts come from a SIMC PI rule scaled to the
+phase margin. ``method: classical`` is the dissertation's procedure: tune for the
+time-domain requirements only, then scale Kc until the phase margin equals the
+requirement.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal
+
+import casadi as cs
+import numpy as np
+from pydantic import Field, model_validator
+
+from ..analysis.margins import loop_margins
+from ..analysis.loop import closed_loop_poles
+from ..backends.casadi_nlp import LoopNLP, LoopParametrisation
+from ..problem import DesignProblem
+from ..sim.closedloop import StateSpace
+from ..spec.types import Seconds
+from ..spec.validate import StrictModel
+from .base import Design, Tightening
+
+__all__ = ["PIDConfig", "pid_tf", "pid_realization", "synthesize", "reference_design", "scale_to_phase_margin"]
+
+
+class GainBounds(StrictModel):
+    """Bounds on the effective gains Kc*Kp (V/unit), Kc*Ki (V/(unit s)), Kc*Kd (V s/unit)."""
+
+    Kp: tuple[float, float] | None = None
+    Ki: tuple[float, float] | None = None
+    Kd: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _order(self):
+        for k in ("Kp", "Ki", "Kd"):
+            b = getattr(self, k)
+            if b is not None and not (math.isfinite(b[0]) and math.isfinite(b[1]) and b[0] < b[1]):
+                raise ValueError(f"bounds of {k} must be [low, high] with low < high")
+        return self
+
+
+class TunedKa(StrictModel):
+    """Anti-windup gain chosen by the optimiser within [min, max]."""
+
+    min: float = Field(ge=0)
+    max: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.min < self.max:
+            raise ValueError("anti_windup bounds in the wrong order")
+        return self
+
+
+class PIDConfig(StrictModel):
+    """The ``controller:`` block of a PID spec."""
+
+    family: Literal["pid"]
+    form: Literal["zoh", "tustin"] = "zoh"
+    derivative_filter: Seconds = 0.01
+    derivative: bool = True
+    anti_windup: float | TunedKa = 0.0
+    gains: GainBounds = GainBounds()
+    method: Literal["nlp", "classical"] = "nlp"
+    starts: int = Field(default=3, ge=1, le=10)
+    max_refinements: int = Field(default=3, ge=0, le=10)
+    settling_rounds: int = Field(default=3, ge=0, le=20)
+
+    @model_validator(mode="after")
+    def _checks(self):
+        if not 0 < self.derivative_filter <= 10:
+            raise ValueError("derivative_filter must be in (0, 10] s")
+        if isinstance(self.anti_windup, float) and self.anti_windup < 0:
+            raise ValueError("anti_windup gain Ka must not be negative")
+        return self
+
+
+def _filter(form: str, Ts: float, T: float) -> tuple[float, float]:
+    """(a, g) of the derivative filter g (z-1)/(z-a)."""
+    if form == "tustin":
+        return -1.0, 2.0 / Ts
+    return math.exp(-Ts / T), 1.0 / T
+
+
+def pid_tf(Kc, Kp, Ki, Kd, Ts, T=0.01, form="zoh"):
+    """C(z) = num/den of the PID, descending powers of z.
+
+    Parameters
+    ----------
+    Kc : float
+        Loop-gain scale (dimensionless).
+    Kp, Ki, Kd : float
+        Proportional (V/unit), integral (V/(unit s)) and derivative (V s/unit) gains.
+    Ts, T : float
+        Sample time and derivative filter time constant, s.
+    form : {'zoh', 'tustin'}
+        Eq. (6-1) or eq. (5-1).
+    """
+    a, g = _filter(form, Ts, T)
+    zm1 = np.array([1.0, -1.0])
+    if Kd == 0:
+        return Kc * np.array([Kp, Ki * Ts - Kp]), zm1.copy()
+    zma = np.array([1.0, -a])
+    num = Kp * np.polymul(zm1, zma)
+    num = np.polyadd(num, Ki * Ts * zma)
+    num = np.polyadd(num, Kd * g * np.polymul(zm1, zm1))
+    return Kc * num, np.polymul(zm1, zma)
+
+
+def pid_realization(Kc, Kp, Ki, Kd, Ka, Ts, T=0.01, form="zoh"):
+    """State-space PID (states: integrator, derivative filter) and its anti-windup vector.
+
+    With Kd = 0 the derivative-filter state is left out, so no uncontrollable mode
+    (the Tustin filter's pole at z = -1) is carried along.
+    """
+    a, g = _filter(form, Ts, T)
+    if Kd == 0:
+        return (StateSpace(A=np.array([[1.0]]), B=np.array([Ts]), C=np.array([Kc * Ki]), D=float(Kc * Kp)),
+                np.array([Ts * Ka]))
+    ss = StateSpace(A=np.array([[1.0, 0.0], [0.0, a]]), B=np.array([Ts, 1.0]),
+                    C=np.array([Kc * Ki, Kc * Kd * g * (a - 1)]), D=float(Kc * (Kp + Kd * g)))
+    return ss, np.array([Ts * Ka, 0.0])
+
+
+def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method) -> Design:
+    Ts = problem.Ts
+    _, g = _filter(cfg_form, Ts, T)
+    if abs(Kd * g) <= 1e-9 * max(abs(Kp), abs(Ki) * Ts, 1e-300):
+        Kd = 0.0  # numerically zero: drop the derivative state rather than keep a near-cancelled mode
+    ss, aw = pid_realization(Kc, Kp, Ki, Kd, Ka, Ts, T, cfg_form)
+    num, den = pid_tf(Kc, Kp, Ki, Kd, Ts, T, cfg_form)
+    params = {"form": cfg_form, "Kc": float(Kc), "Kp": float(Kp), "Ki": float(Ki), "Kd": float(Kd),
+              "T": float(T), "Ka": float(Ka)}
+    return Design("pid", params, ss, aw, num, den, solver, method)
+
+
+def _min_pm_ok(problem, num, den, pm_req) -> bool:
+    numL = np.polymul(num, problem.plant.num)
+    denL = np.polymul(den, problem.plant.den)
+    p = closed_loop_poles(numL, denL)
+    if p.size and np.max(np.abs(p)) >= 1:
+        return False
+    m = loop_margins(numL, denL, problem.Ts, problem.plant.band_hz, f_min=1e-4)
+    return m.min_abs_phase_margin_deg >= pm_req
+
+
+def scale_to_phase_margin(problem: DesignProblem, num, den, pm_req: float) -> float | None:
+    """Largest gain factor Kc (from below) for which Kc C G is stable with every crossover at least ``pm_req`` deg from -1.
+
+    This is the dissertation's last tuning step (margin(mag, phase - 60, w)), done over all crossovers.
+    Returns None if no factor in [1e-4, 1e4] works.
+    """
+    ks = np.logspace(-4, 4, 81)
+    oks = [_min_pm_ok(problem, k * np.asarray(num), den, pm_req) for k in ks]
+    if not any(oks):
+        return None
+    i = oks.index(True)
+    j = i
+    while j + 1 < len(ks) and oks[j + 1]:
+        j += 1
+    if j + 1 >= len(ks):
+        return float(ks[j])
+    lo, hi = math.log(ks[j]), math.log(ks[j + 1])
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _min_pm_ok(problem, math.exp(mid) * np.asarray(num), den, pm_req):
+            lo = mid
+        else:
+            hi = mid
+    return float(math.exp(lo))
+
+
+def _dominant_time_constant(problem) -> float:
+    poles = problem.plant.sys.poles()
+    real = [abs(p.real) for p in poles if abs(p.imag) < 1e-9 and 0 < p.real < 1]
+    if not real:
+        return 1.0
+    return -problem.Ts / math.log(max(real))
+
+
+def _parametrisation(problem: DesignProblem, cfg: PIDConfig, Ka_fixed: float | None):
+    Ts = problem.Ts
+    T = cfg.derivative_filter
+    a, g = _filter(cfg.form, Ts, T)
+    K = problem.plant.dc_gain
+    sgn = 1.0 if K >= 0 else -1.0
+    Kabs = max(abs(K), 1e-300)
+    tau = _dominant_time_constant(problem)
+    sp, si = 1.0 / Kabs, 1.0 / (Kabs * max(tau, Ts))
+    sd = T / Kabs
+    lb = [-20 * sp if sgn < 0 else 0.0, -200 * si if sgn < 0 else 0.0, -sp * 1.0]
+    ub = [20 * sp if sgn > 0 else 0.0, 200 * si if sgn > 0 else 0.0, sp * 1.0]
+    gb = cfg.gains
+    for i, k in enumerate(("Kp", "Ki", "Kd")):
+        b = getattr(gb, k)
+        if b is not None:
+            lb[i], ub[i] = b
+    if not cfg.derivative:
+        lb[2] = ub[2] = 0.0
+    scale = [sp, si, max(sd, 1e-12)]
+    tuned = Ka_fixed is None
+    if tuned:
+        lb.append(cfg.anti_windup.min)
+        ub.append(cfg.anti_windup.max)
+        scale.append(max(cfg.anti_windup.max, 1e-9))
+
+    def realization(th):
+        Kp, Ki, Kd = th[0], th[1], th[2]
+        Ka = th[3] if tuned else Ka_fixed
+        Ac = cs.SX(np.array([[1.0, 0.0], [0.0, a]]))
+        Bc = cs.SX(np.array([Ts, 1.0]))
+        Cc = cs.horzcat(Ki, Kd * g * (a - 1))
+        Dc = Kp + Kd * g
+        Baw = cs.vertcat(Ts * Ka, 0)
+        return Ac, Bc, Cc, Dc, Baw
+
+    def frequency_response(th, z):
+        I = Ts / (z - 1)
+        D = g * (z - 1) / (z - a)
+        re = th[0] + th[1] * cs.DM(I.real) + th[2] * cs.DM(D.real)
+        im = th[1] * cs.DM(I.imag) + th[2] * cs.DM(D.imag)
+        return re, im
+
+    par = LoopParametrisation(n=len(lb), scale=np.array(scale), lb=np.array(lb, float), ub=np.array(ub, float),
+                              realization=realization, frequency_response=frequency_response)
+    return par, tau, K
+
+
+def _starts(problem, cfg, par, tau, K, Ka_fixed):
+    """SIMC PI starts at several closed-loop time constants, each scaled to the phase margin."""
+    ts_req = problem.requirements.settling_time_max or 5.0
+    pm = problem.requirements.phase_margin_min
+    out = []
+    for tc in (ts_req / 8, ts_req / 4, ts_req / 2, ts_req)[: max(cfg.starts, 1) + 1]:
+        Kp, Ki = tau / (K * tc), 1.0 / (K * tc)
+        if pm is not None:
+            num, den = pid_tf(1.0, Kp, Ki, 0.0, problem.Ts, cfg.derivative_filter, cfg.form)
+            k = scale_to_phase_margin(problem, num, den, pm + 5.0)
+            if k is None:
+                continue
+            k = min(k, 1.0) if k >= 1.0 else k
+            Kp, Ki = Kp * k, Ki * k
+        x0 = [Kp, Ki, 0.0] + ([0.5 * (par.lb[3] + par.ub[3])] if Ka_fixed is None else [])
+        x0 = list(np.clip(x0, par.lb, par.ub))
+        if all(np.allclose(x0, o) for o in out) and out:
+            continue
+        out.append(x0)
+        if len(out) >= cfg.starts:
+            break
+    if not out:
+        out.append(list(np.clip([tau / (K * ts_req), 1 / (K * ts_req), 0.0]
+                                + ([par.lb[3]] if Ka_fixed is None else []), par.lb, par.ub)))
+    return out
+
+
+def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *, warm: Design | None = None,
+               cache: dict | None = None) -> Design:
+    """Tune a PID for ``problem``.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    tightening : Tightening
+        Constraint margins from the verify-and-refine loop.
+    warm : Design, optional
+        A previous design to start from (then the only start).
+    cache : dict, optional
+        Keeps the built NLP between calls on the same problem (the refine loop passes one).
+
+    Returns
+    -------
+    Design
+        Parameters Kc, Kp, Ki, Kd (V/unit, V/(unit s), V s/unit), T (s), Ka (unit/V).
+    """
+    cfg: PIDConfig = problem.controller
+    Ka_fixed = None if isinstance(cfg.anti_windup, TunedKa) else float(cfg.anti_windup)
+    cache = {} if cache is None else cache
+    classical = cfg.method == "classical"
+    if "pid" not in cache:
+        par, tau, K = _parametrisation(problem, cfg, Ka_fixed)
+        cache["pid"] = (par, tau, K, LoopNLP(problem, par, phase_margin=not classical))
+    par, tau, K, nlp = cache["pid"]
+    if warm is not None:
+        w = [warm.parameters["Kc"] * warm.parameters[k] for k in ("Kp", "Ki", "Kd")]
+        if Ka_fixed is None:
+            w.append(warm.parameters["Ka"])
+        starts = [w]
+    else:
+        starts = _starts(problem, cfg, par, tau, K, Ka_fixed)
+    res = nlp.solve(starts, tightening, settle_target=tightening.settling_target_s)
+    th = res.theta
+    Kp, Ki, Kd = (float(v) for v in th[:3])
+    Ka = float(th[3]) if Ka_fixed is None else Ka_fixed
+    Kc = 1.0
+    solver = {"backend": "casadi/ipopt", "status": res.status, "success": res.success,
+              "iterations": res.iterations, "wall_s": res.wall_s, "objective": res.objective,
+              "constraints": res.n_constraints, "starts": res.starts}
+    if classical and problem.requirements.phase_margin_min is not None:
+        t0 = time.perf_counter()
+        num, den = pid_tf(1.0, Kp, Ki, Kd, problem.Ts, cfg.derivative_filter, cfg.form)
+        k = scale_to_phase_margin(problem, num, den, problem.requirements.phase_margin_min)
+        Kc = k if k is not None else 1.0
+        solver["phase_margin_scaling"] = {"Kc": Kc, "found": k is not None, "wall_s": time.perf_counter() - t0}
+        solver["wall_s"] += time.perf_counter() - t0
+    return _design(problem, Kc, Kp, Ki, Kd, Ka, cfg.form, cfg.derivative_filter, solver,
+                   "classical (tune, then scale Kc to the phase margin)" if classical else "nlp")
+
+
+def reference_design(problem: DesignProblem, ref) -> Design:
+    """A published controller (``compare_with``) as a Design the verifier can run."""
+    from ..sim.closedloop import tf_to_ss
+    if ref.pid is not None:
+        p = ref.pid
+        return _design(problem, p.Kc, p.Kp, p.Ki, p.Kd, p.Ka, p.form, p.T, {"backend": "published"}, "published")
+    ss = tf_to_ss(ref.num, ref.den)
+    return Design("published", {"num": list(ref.num), "den": list(ref.den)}, ss, np.zeros(ss.n),
+                  np.asarray(ref.num, float), np.asarray(ref.den, float), {"backend": "published"}, "published")

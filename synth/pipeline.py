@@ -1,0 +1,345 @@
+"""The one place the stages meet: spec -> plant -> problem -> solve -> controller -> verify -> report.
+
+``compile_spec`` runs the whole chain for one spec and writes its outputs;
+``verify_locked`` re-checks a checked-in certificate without re-solving.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import SpecError
+from .families import get_family
+from .families.base import Design, Tightening
+from .problem import DesignProblem
+from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
+from .sim.closedloop import StateSpace
+from .spec.load import load_problem
+from .verify.verifier import Verification, verify
+
+__all__ = ["CompileResult", "compile_spec", "diagnose_reachability", "design_and_verify", "verify_locked",
+           "design_from_certificate", "certificate"]
+
+
+@dataclass
+class CompileResult:
+    """Outcome of compiling one spec."""
+
+    spec: str
+    passed: bool
+    expected_infeasible_ok: bool
+    certificate: dict
+    messages: list
+    out_dir: Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.passed or self.expected_infeasible_ok
+
+
+def diagnose_reachability(problem: DesignProblem) -> list:
+    """Reference levels that no admissible voltage can hold in steady state.
+
+    For a stable plant with DC gain K, a constant output y needs u = y / K; it is
+    reachable iff u_min <= y / K <= u_max. Returns one diagnosis per unreachable level.
+    """
+    K = problem.plant.dc_gain
+    unit = problem.plant.output_unit
+    lo, hi = sorted((K * problem.u_min, K * problem.u_max))
+    out = []
+    for sc in problem.scenarios:
+        for ev in sc.events:
+            if not (lo - 1e-12 <= ev.value <= hi + 1e-12):
+                need = ev.value / K if K != 0 else math.inf
+                reach = hi if ev.value > 0 else lo
+                out.append({
+                    "requirement": "steady_state_reachability", "scenario": sc.name,
+                    "reference": ev.value, "unit": unit, "voltage_needed_V": need,
+                    "largest_reachable": reach,
+                    "message": (f"scenario {sc.name!r}: holding {ev.value:g} {unit} needs {need:.4g} V in steady state "
+                                f"(DC gain {K:.4g} {unit}/V), outside the actuator limits [{problem.u_min:g}, "
+                                f"{problem.u_max:g}] V; the largest reachable value is {reach:.4g} {unit}"),
+                })
+    return out
+
+
+def _worst_settling(ver: Verification) -> float:
+    v = ver.worst("settling_time")
+    return v if v is not None else math.nan
+
+
+def _tighten(t: Tightening, ver: Verification, problem: DesignProblem) -> Tightening:
+    kw = {}
+    for _, r in ver.failures():
+        excess = abs(r.value - r.limit) / max(abs(r.limit), 1e-12) if math.isfinite(r.value) else 0.2
+        if r.name == "overshoot":
+            kw["overshoot"] = min(0.9, max(kw.get("overshoot", t.overshoot), t.overshoot + excess + 0.05))
+        elif r.name == "rise_time":
+            kw["rise_time"] = min(0.9, max(kw.get("rise_time", t.rise_time), t.rise_time + excess + 0.03))
+        elif r.name == "settling_time":
+            kw["settling_time"] = min(0.9, max(kw.get("settling_time", t.settling_time), t.settling_time + excess + 0.03))
+            kw["band"] = min(0.9, t.band + 0.1)
+        elif r.name == "tracking_error":
+            kw["tracking_error"] = min(0.9, t.tracking_error + excess + 0.05)
+        elif r.name in ("phase_margin", "closed_loop_stable"):
+            deficit = (r.limit - r.value) if r.name == "phase_margin" and math.isfinite(r.value) else 5.0
+            kw["phase_margin_deg"] = t.phase_margin_deg + max(deficit, 0) + 2.0
+    return replace(t, round=t.round + 1, **kw)
+
+
+def design_and_verify(problem: DesignProblem, log=lambda s: None):
+    """Synthesize with the spec's family, verify exactly, and refine a bounded number of times.
+
+    Returns
+    -------
+    design : Design
+    verification : Verification
+    history : list of dict
+        One entry per solve: what was tightened, solver status, verdict.
+    """
+    fam = get_family(problem.controller.family)
+    cfg = problem.controller
+    t = Tightening()
+    history = []
+    cache: dict = {}
+    design = fam.synthesize(problem, t, cache=cache)
+    ver = verify(problem, design)
+    history.append(_round_entry("initial", t, design, ver))
+    for _ in range(getattr(cfg, "max_refinements", 3)):
+        if ver.passed:
+            break
+        t = _tighten(t, ver, problem)
+        log(f"  refine {t.round}: " + "; ".join(f"{r.name} {r.value:.4g} vs {r.limit:g}" for _, r in ver.failures()[:4]))
+        d2 = fam.synthesize(problem, t, warm=design, cache=cache)
+        v2 = verify(problem, d2)
+        history.append(_round_entry(f"refine {t.round}", t, d2, v2))
+        if v2.passed or len(v2.failures()) <= len(ver.failures()):
+            design, ver = d2, v2
+    if ver.passed and problem.objective == "fastest_settling" and problem.requirements.settling_time_max:
+        # push the settling-time bound down: accept a target when the exact check confirms it,
+        # otherwise move the target halfway back towards the last verified value
+        lo = 0.0
+        for k in range(getattr(cfg, "settling_rounds", 0)):
+            ts = _worst_settling(ver)
+            if not math.isfinite(ts):
+                break
+            target = max(0.8 * ts, 0.5 * (lo + ts)) if lo > 0 else 0.8 * ts
+            if ts - target < 0.01 * ts:
+                break
+            t2 = replace(t, settling_target_s=target, round=t.round + 1)
+            d2 = fam.synthesize(problem, t2, warm=design, cache=cache)
+            v2 = verify(problem, d2)
+            history.append(_round_entry(f"settle {k + 1} (target {target:.3g} s)", t2, d2, v2))
+            if v2.passed and _worst_settling(v2) < ts - 1e-6:
+                log(f"  settling {ts:.3f} s -> {_worst_settling(v2):.3f} s")
+                design, ver, t = d2, v2, t2
+            else:
+                lo = target
+    return design, ver, history
+
+
+def _round_entry(label, t, design, ver):
+    return {"round": label, "status": design.solver.get("status"), "iterations": design.solver.get("iterations"),
+            "wall_s": design.solver.get("wall_s"), "passed": ver.passed,
+            "failures": [f"{s}: {r.name} {r.value:.4g} (limit {r.limit:g})" for s, r in ver.failures()],
+            "tightening": {k: v for k, v in t.__dict__.items() if k != "round"}}
+
+
+def _summary(ver: Verification) -> dict:
+    return {"passed": ver.passed,
+            "settling_time_s_worst": ver.worst("settling_time"), "overshoot_pct_worst": ver.worst("overshoot"),
+            "rise_time_s_worst": ver.worst("rise_time"),
+            "phase_margin_deg": ver.loop.margins.min_abs_phase_margin_deg if ver.loop.margins.crossovers else None,
+            "gain_crossover_hz": ver.loop.margins.gain_crossover_hz,
+            "u_peak_V": max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)}
+
+
+def _controller_dict(problem: DesignProblem, design: Design) -> dict:
+    ss = design.controller
+    d = {"type": design.family, "Ts": problem.Ts, "num": [float(v) for v in design.num],
+         "den": [float(v) for v in design.den]}
+    d.update(design.parameters)
+    d["state_space"] = {"A": ss.A.tolist(), "B": ss.B.tolist(), "C": ss.C.tolist(), "D": ss.D,
+                        "anti_windup": [float(v) for v in design.anti_windup],
+                        "note": "error-to-voltage realisation; back-calculation adds anti_windup * (u - u_cmd) to the state update"}
+    return d
+
+
+def certificate(problem: DesignProblem, design: Design | None, ver: Verification | None, history, diagnosis,
+                reference=None) -> dict:
+    """The certificate (controller.json) as a plain dict."""
+    plant = problem.plant
+    expected = set(problem.expect_infeasible)
+    found = {d["requirement"] for d in diagnosis}
+    cert = {
+        "synth_version": __version__,
+        "spec": problem.spec_path,
+        "spec_sha256": problem.spec_sha256,
+        "plant": plant.name,
+        "plant_file": plant.path,
+        "plant_sha256": plant.sha256,
+        "plant_form_used": plant.form_used,
+        "passed": bool(ver is not None and ver.passed and not diagnosis),
+        "expect_infeasible": sorted(expected),
+        "diagnosis": diagnosis,
+        "actuator": {"min_V": problem.u_min, "max_V": problem.u_max},
+        "objective": problem.objective,
+    }
+    cert["expected_infeasible_ok"] = bool(expected) and expected <= found
+    if design is not None:
+        cert["controller"] = _controller_dict(problem, design)
+        cert["method"] = design.method
+    if ver is not None:
+        cert["verification"] = {"scenarios": [s.to_dict() for s in ver.scenarios], "frequency": ver.frequency_dict(),
+                                "summary": _summary(ver)}
+    if design is not None:
+        solver = {k: v for k, v in design.solver.items()}
+        solver["rounds"] = history
+        solver["wall_s_total"] = float(sum((h.get("wall_s") or 0.0) for h in history))
+        cert["solver"] = solver
+    if reference is not None:
+        ref_cfg, rdesign, rver = reference
+        cert["comparison"] = _comparison(problem, design, ver, ref_cfg, rdesign, rver)
+    return cert
+
+
+def _comparison(problem, design, ver, ref_cfg, rdesign, rver) -> dict:
+    ours = _summary(ver) if ver is not None else None
+    theirs = _summary(rver)
+    table = []
+    for key, unit in (("settling_time_s_worst", "s"), ("overshoot_pct_worst", "%"), ("rise_time_s_worst", "s"),
+                      ("phase_margin_deg", "deg"), ("u_peak_V", "V")):
+        a = ours.get(key) if ours else None
+        b = theirs.get(key)
+        table.append({"metric": key, "unit": unit, "design": a, "published": b,
+                      "ratio": (a / b if (a is not None and b not in (None, 0) and math.isfinite(a) and math.isfinite(b)) else None)})
+    return {"published": {"name": ref_cfg.name, "source": ref_cfg.source, "note": ref_cfg.note,
+                          "controller": {"num": [float(v) for v in rdesign.num], "den": [float(v) for v in rdesign.den],
+                                         **({k: v for k, v in rdesign.parameters.items() if k not in ("num", "den")})},
+                          "passed": rver.passed,
+                          "failures": [f"{s}: {r.name} {r.value:.4g} (limit {r.limit:g})" for s, r in rver.failures()],
+                          "frequency": {k: v for k, v in rver.frequency_dict().items() if k in
+                                        ("min_abs_phase_margin_deg", "gain_crossover_hz", "crossovers", "stable")},
+                          "scenarios": [{"name": s.name, "passed": s.passed, "steps": s.metrics["steps"],
+                                         "tracking_error_max": s.metrics["tracking_error_max"]} for s in rver.scenarios]},
+            "table": table}
+
+
+def _write_outputs(out: Path, cert: dict, ver: Verification | None) -> None:
+    with staged_directory(out) as tmp:
+        if ver is not None:
+            for s, sd in zip(ver.scenarios, cert["verification"]["scenarios"]):
+                write_text_atomic(tmp / sd["csv"], csv_text({"t": s.t, "r": s.r, "y": s.y, "u": s.u}))
+        write_json_atomic(tmp / "controller.json", cert)
+
+
+def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
+                 log=lambda s: None) -> CompileResult:
+    """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
+
+    The lock certificate ``controllers_dir/<stem>.json`` is written only when the spec
+    verified (or was diagnosed as its ``expect_infeasible`` says), so a failed compile
+    never replaces the last good controller.
+
+    Returns
+    -------
+    CompileResult
+    """
+    path = Path(path)
+    t0 = time.perf_counter()
+    problem = load_problem(path)
+    diagnosis = diagnose_reachability(problem)
+    for d in diagnosis:
+        log("  infeasible: " + d["message"])
+    design, ver, history = design_and_verify(problem, log)
+    reference = None
+    if problem.compare_with is not None:
+        fam = get_family(problem.controller.family)
+        ref_fn = getattr(fam, "reference_design", None) or get_family("pid").reference_design
+        rdesign = ref_fn(problem, problem.compare_with)
+        rver = verify(problem, rdesign)
+        reference = (problem.compare_with, rdesign, rver)
+    cert = certificate(problem, design, ver, history, diagnosis, reference)
+    for sd in cert["verification"]["scenarios"]:
+        sd["csv"] = f"{sd['name']}.csv"
+    cert["wall_s"] = time.perf_counter() - t0
+    messages = [f"{s}: {r.name} = {r.value:.4g} {r.unit}, limit {r.limit:g} ({'short' if r.kind == 'min' else 'over'} by "
+                f"{abs(r.slack):.3g} {r.unit})" for s, r in ver.failures()]
+    messages = [d["message"] for d in diagnosis] + messages
+    out = Path(out_dir) / path.stem
+    _write_outputs(out, cert, ver)
+    res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, messages, out)
+    if controllers_dir is not None and res.ok:
+        write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", cert)
+    return res
+
+
+def design_from_certificate(cert: dict) -> Design:
+    """Rebuild the design a certificate holds (its error-to-voltage realisation and C(z))."""
+    c = cert["controller"]
+    s = c["state_space"]
+    ss = StateSpace(np.asarray(s["A"], float).reshape(len(s["B"]), len(s["B"])), np.asarray(s["B"], float),
+                    np.asarray(s["C"], float), float(s["D"]))
+    return Design(c["type"], {k: v for k, v in c.items() if k not in ("state_space",)}, ss,
+                  np.asarray(s["anti_windup"], float), np.asarray(c["num"], float), np.asarray(c["den"], float),
+                  {}, cert.get("method", ""))
+
+
+def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> tuple[bool, list]:
+    """Re-check the checked-in certificate of a spec against the current spec and plant.
+
+    Returns
+    -------
+    ok : bool
+    messages : list of str
+        Why it failed (hash mismatch, requirement no longer met, values that moved).
+    """
+    spec_path = Path(spec_path)
+    lock = Path(controllers_dir) / f"{spec_path.stem}.json"
+    if not lock.is_file():
+        return False, [f"no certificate {lock}: run 'synth compile {spec_path}' and commit it"]
+    try:
+        cert = json.loads(lock.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SpecError(f"certificate is not valid JSON: {exc}", None) from None
+    problem = load_problem(spec_path)
+    msgs = []
+    if cert.get("spec_sha256") != problem.spec_sha256:
+        msgs.append(f"spec {spec_path} changed since {lock} was written (sha256 {problem.spec_sha256[:12]} != "
+                    f"{str(cert.get('spec_sha256'))[:12]}): recompile")
+    if cert.get("plant_sha256") != problem.plant.sha256:
+        msgs.append(f"plant {problem.plant.name} ({problem.plant.path}) changed since {lock} was written: recompile")
+    if msgs:
+        return False, msgs
+    diagnosis = diagnose_reachability(problem)
+    design = design_from_certificate(cert)
+    ver = verify(problem, design)
+    expected = set(problem.expect_infeasible)
+    if expected:
+        found = {d["requirement"] for d in diagnosis}
+        if not expected <= found:
+            msgs.append(f"spec expects {sorted(expected)} to be infeasible but the diagnosis found {sorted(found)}")
+    else:
+        for s, r in ver.failures():
+            msgs.append(f"{s}: {r.name} = {r.value:.4g} {r.unit}, limit {r.limit:g}")
+        msgs += [d["message"] for d in diagnosis]
+    # the certificate's numbers must be the ones the checked-in controller produces now
+    old = {(s["name"], r["name"], r.get("step")): r["value"] for s in cert["verification"]["scenarios"]
+           for r in s["requirements"]}
+    for s in ver.scenarios:
+        for r in s.requirements:
+            v0 = old.get((s.name, r.name, r.step))
+            if isinstance(v0, (int, float)) and math.isfinite(r.value) and not math.isclose(v0, r.value, rel_tol=1e-6, abs_tol=1e-9):
+                msgs.append(f"{s.name}: {r.name} re-simulated as {r.value:.6g}, certificate says {v0:.6g}")
+    return (not msgs), msgs
+
+
+def sha256_file(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

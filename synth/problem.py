@@ -1,0 +1,76 @@
+"""The design problem a spec compiles to: plain data shared by every controller family.
+
+A family reads the plant, the scenarios (sampled references with their step
+windows) and the resolved requirements from here; the verifier checks a design
+against the same object, so synthesis and verification cannot disagree about
+what was asked.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .plant.model import Plant
+from .sim.closedloop import StateSpace, tf_to_ss
+
+__all__ = ["ResolvedRequirements", "ScenarioData", "DesignProblem"]
+
+
+@dataclass(frozen=True)
+class ResolvedRequirements:
+    """Requirements as numbers: % for overshoot and band, s for times, deg, dB, output unit for errors."""
+
+    overshoot_max: float | None = None
+    rise_time_max: float | None = None
+    settling_time_max: float | None = None
+    settling_band: float = 5.0
+    zero_steady_state_error: bool = False
+    phase_margin_min: float | None = None
+    gain_margin_min: float | None = None
+    tracking_error_max: float | None = None
+    step_metrics: bool = True
+
+    def replace(self, **kw) -> "ResolvedRequirements":
+        return replace(self, **kw)
+
+
+@dataclass(frozen=True)
+class ScenarioData:
+    """One scenario sampled at the plant's Ts: time (s), reference, disturbance and noise (output unit)."""
+
+    name: str
+    t: np.ndarray
+    r: np.ndarray
+    disturbance: np.ndarray
+    noise: np.ndarray
+    noise_std: float
+    noise_seed: int
+    windows: tuple
+    requirements: ResolvedRequirements
+    events: tuple
+
+
+@dataclass(frozen=True)
+class DesignProblem:
+    """Everything a family needs to design, and the verifier needs to check, one loop."""
+
+    spec_path: str
+    spec_sha256: str
+    spec: object
+    plant: Plant
+    u_min: float
+    u_max: float
+    requirements: ResolvedRequirements
+    scenarios: tuple
+    objective: str
+    controller: object
+    compare_with: object
+    expect_infeasible: tuple
+
+    @property
+    def Ts(self) -> float:
+        return self.plant.Ts
+
+    def plant_ss(self) -> StateSpace:
+        return tf_to_ss(self.plant.num, self.plant.den)

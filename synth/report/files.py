@@ -1,0 +1,94 @@
+"""Atomic file output: nothing half-written, nothing good overwritten by something failed."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_text_atomic", "write_json_atomic", "staged_directory", "csv_text", "plain"]
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def plain(obj):
+    """``obj`` with numpy scalars and arrays as Python values and non-finite floats as strings/None."""
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        if x != x:
+            return None
+        if x in (float("inf"), float("-inf")):
+            return "inf" if x > 0 else "-inf"
+        return x
+    return obj
+
+
+def write_json_atomic(path: str | Path, obj) -> None:
+    """Atomically write ``obj`` as indented JSON (keys in insertion order)."""
+    write_text_atomic(path, json.dumps(plain(obj), indent=2, allow_nan=False) + "\n")
+
+
+def csv_text(columns: dict) -> str:
+    """CSV text with a header of the column names and one row per sample (9 significant digits)."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], float) for n in names])
+    lines = [",".join(names)]
+    lines += [",".join(f"{v:.10g}" for v in row) for row in data]
+    return "\n".join(lines) + "\n"
+
+
+@contextmanager
+def staged_directory(final: str | Path):
+    """Yield a fresh temporary directory that replaces ``final`` only if the block completes.
+
+    On any exception (including KeyboardInterrupt) the temporary directory is removed
+    and ``final`` is left as it was.
+    """
+    final = Path(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+    try:
+        yield tmp
+        old = None
+        if final.exists():
+            old = final.parent / f".{final.name}.old-{os.getpid()}"
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(final, old)
+        os.replace(tmp, final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,152 @@
+"""Read a spec file, check it against its plant, and build the design problem it describes."""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PlantError, SpecError
+from ..plant.model import load_plant
+from ..problem import DesignProblem, ResolvedRequirements, ScenarioData
+from ..sim.reference import ReferenceEvent as SimEvent
+from ..sim.reference import reference_signal, step_windows
+from ..units import UnitError, parse_quantity
+from .schema import MAX_SAMPLES_TOTAL, Spec
+from .validate import validate_document
+from .yamlio import position_of, read_yaml
+
+__all__ = ["load_spec", "build_problem", "load_problem"]
+
+
+def load_spec(path: str | Path) -> tuple[Spec, object]:
+    """Parse and validate a spec file.
+
+    Returns
+    -------
+    spec : Spec
+        The validated spec.
+    document : CommentedMap
+        The YAML document (with positions), for locating later errors.
+
+    Raises
+    ------
+    SpecError
+        With file, line and column of the first problem.
+    """
+    data = read_yaml(path, SpecError)
+    spec = validate_document(Spec, data, str(path), SpecError, what="spec")
+    return spec, data
+
+
+def _plant_for(spec: Spec, data, spath: str):
+    name = spec.plant
+    loc = position_of(data, ("plant",), spath)
+    if "/" in name or "\\" in name or name.endswith((".yaml", ".yml")):
+        p = Path(name)
+        root = Path.cwd().resolve()
+        full = (Path(spath).parent / p).resolve() if not p.is_absolute() else p.resolve()
+        try:
+            full.relative_to(root)
+        except ValueError:
+            raise SpecError(f"plant path {name!r} lies outside the repository ({root}); name a plant of the "
+                            "library instead", loc) from None
+        target = full
+    else:
+        target = name
+    try:
+        return load_plant(target)
+    except PlantError as exc:
+        if exc.location is None:
+            raise SpecError(exc.message, loc) from None
+        raise
+
+
+def _out(value, unit: str, data, loc, spath) -> float:
+    try:
+        return parse_quantity(value, unit)
+    except UnitError as exc:
+        raise SpecError(f"{'.'.join(map(str, loc))}: {exc}", position_of(data, loc, spath)) from None
+
+
+def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
+    """Resolve a validated spec against its plant into a :class:`DesignProblem`.
+
+    Checks what needs the plant: units of reference values, stability and
+    properness of the plant, sample counts.
+    """
+    spath = str(path)
+    plant = _plant_for(spec, data, spath)
+    unit = plant.output_unit
+    if unit == "unknown":
+        raise SpecError(f"plant {plant.name!r} has no stated output unit, so the spec's values cannot be checked; "
+                        "the tool does not design against it", position_of(data, ("plant",), spath))
+    unstable = [f for f in plant.checks if f.check == f"stability[{plant.form_used}]" and f.severity == "error"]
+    if unstable:
+        raise SpecError(f"plant {plant.name!r} is unstable ({unstable[0].message}); its published data is suspect "
+                        "and the tool does not design against it", position_of(data, ("plant",), spath))
+    req = spec.requirements
+    te = None
+    if req.tracking_error_max is not None:
+        te = _out(req.tracking_error_max, unit, data, ("requirements", "tracking_error_max"), spath)
+    glob = ResolvedRequirements(
+        overshoot_max=req.overshoot_max, rise_time_max=req.rise_time_max,
+        settling_time_max=req.settling_time_max, settling_band=req.settling_band,
+        zero_steady_state_error=req.zero_steady_state_error, phase_margin_min=req.phase_margin_min,
+        gain_margin_min=req.gain_margin_min, tracking_error_max=te, step_metrics=True,
+    )
+    total = 0
+    scenarios = []
+    Ts = plant.Ts
+    for i, sc in enumerate(spec.scenarios):
+        N = int(math.floor(sc.duration / Ts + 1e-9)) + 1
+        total += N
+        if total > MAX_SAMPLES_TOTAL:
+            raise SpecError(f"the scenarios add up to more than {MAX_SAMPLES_TOTAL} samples at Ts = {Ts:g} s; "
+                            "shorten them", position_of(data, ("scenarios", i, "duration"), spath))
+        t = np.arange(N) * Ts
+        evs = [SimEvent(ev.at, _out(ev.value, unit, data, ("scenarios", i, "reference", j, "value"), spath), ev.ramp)
+               for j, ev in enumerate(sc.reference)]
+        devs = [SimEvent(ev.at, _out(ev.value, unit, data, ("scenarios", i, "disturbance", j, "value"), spath), ev.ramp)
+                for j, ev in enumerate(sc.disturbance)]
+        r = reference_signal(evs, t)
+        d = reference_signal(devs, t) if devs else np.zeros(N)
+        if sc.noise_std is not None:
+            std = _out(sc.noise_std, unit, data, ("scenarios", i, "noise_std"), spath)
+            if std < 0:
+                raise SpecError("noise_std must not be negative", position_of(data, ("scenarios", i, "noise_std"), spath))
+            noise = np.random.default_rng(sc.noise_seed).normal(0.0, std, N) if std > 0 else np.zeros(N)
+        else:
+            std = 0.0
+            noise = np.zeros(N)
+        wins = step_windows(evs, t)
+        sr = sc.requirements
+        rq = glob
+        if sr is not None:
+            over = {k: getattr(sr, k) for k in ("overshoot_max", "rise_time_max", "settling_time_max")
+                    if getattr(sr, k) is not None}
+            if sr.tracking_error_max is not None:
+                over["tracking_error_max"] = _out(sr.tracking_error_max, unit, data,
+                                                  ("scenarios", i, "requirements", "tracking_error_max"), spath)
+            over["step_metrics"] = sr.step_metrics
+            rq = glob.replace(**over)
+        if not np.any(r != 0):
+            raise SpecError(f"scenario {sc.name!r} has a reference that stays at zero: nothing to verify",
+                            position_of(data, ("scenarios", i, "reference"), spath))
+        scenarios.append(ScenarioData(name=sc.name, t=t, r=r, disturbance=d, noise=noise, noise_std=std,
+                                      noise_seed=sc.noise_seed, windows=tuple(wins), requirements=rq,
+                                      events=tuple(evs)))
+    raw = Path(path).read_bytes()
+    return DesignProblem(
+        spec_path=spath, spec_sha256=hashlib.sha256(raw).hexdigest(), spec=spec, plant=plant,
+        u_min=spec.actuator.min, u_max=spec.actuator.max, requirements=glob, scenarios=tuple(scenarios),
+        objective=spec.objective, controller=spec.controller, compare_with=spec.compare_with,
+        expect_infeasible=tuple(spec.expect_infeasible),
+    )
+
+
+def load_problem(path: str | Path) -> DesignProblem:
+    """Read a spec file and build its design problem (both steps of this module)."""
+    spec, data = load_spec(path)
+    return build_problem(spec, data, path)

@@ -1,0 +1,192 @@
+"""Schema of a spec file: plant, controller family, actuator, requirements, scenarios, objective.
+
+Quantities carry units (``2.5 s``, ``20 %``, ``60 deg``, ``3 V``); values of the
+plant's output (positions, forces) are checked against the plant's unit once the
+plant is known (:mod:`synth.spec.load`).
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, field_validator, model_validator
+
+from .types import Decibels, Degrees, OutputQuantity, Percent, Seconds, Volts
+from .validate import StrictModel
+
+__all__ = ["Spec", "Actuator", "Requirements", "Scenario", "ReferenceEvent", "ReferenceController",
+           "family_union"]
+
+
+MAX_DURATION_S = 600.0
+MAX_SAMPLES_TOTAL = 2_000_000
+
+
+class Actuator(StrictModel):
+    """Voltage limits of the actuator, V (true saturation in the loop)."""
+
+    min: Volts
+    max: Volts
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.min < self.max:
+            raise ValueError(f"actuator limits in the wrong order: min {self.min:g} V must be below max {self.max:g} V")
+        return self
+
+
+class Requirements(StrictModel):
+    """Requirements; step metrics by STEPSPECS, margins over every crossover."""
+
+    overshoot_max: Percent | None = None
+    rise_time_max: Seconds | None = None
+    settling_time_max: Seconds | None = None
+    settling_band: Percent = 5.0
+    zero_steady_state_error: bool = False
+    phase_margin_min: Degrees | None = None
+    gain_margin_min: Decibels | None = None
+    tracking_error_max: OutputQuantity | None = None
+
+    @field_validator("overshoot_max", "rise_time_max", "settling_time_max", "phase_margin_min", "gain_margin_min")
+    @classmethod
+    def _positive(cls, v):
+        if v is not None and v <= 0:
+            raise ValueError("must be positive")
+        return v
+
+    @field_validator("settling_band")
+    @classmethod
+    def _band(cls, v):
+        if not 0 < v < 100:
+            raise ValueError("settling band must be between 0 and 100 %")
+        return v
+
+    @field_validator("phase_margin_min")
+    @classmethod
+    def _pm(cls, v):
+        if v is not None and v >= 180:
+            raise ValueError("a phase margin is below 180 deg")
+        return v
+
+
+class ScenarioRequirements(StrictModel):
+    """Per-scenario additions or overrides of the time-domain requirements."""
+
+    overshoot_max: Percent | None = None
+    rise_time_max: Seconds | None = None
+    settling_time_max: Seconds | None = None
+    tracking_error_max: OutputQuantity | None = None
+    step_metrics: bool = True
+
+
+class ReferenceEvent(StrictModel):
+    """At ``at`` the reference moves to ``value``: a step, or a ramp lasting ``ramp``."""
+
+    at: Seconds
+    value: OutputQuantity
+    ramp: Seconds = 0.0
+
+    @field_validator("at", "ramp")
+    @classmethod
+    def _nonneg(cls, v):
+        if v < 0:
+            raise ValueError("must not be negative")
+        return v
+
+
+class Scenario(StrictModel):
+    """One closed-loop run that verification simulates and checks."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=80)
+    duration: Seconds
+    reference: list[ReferenceEvent] = Field(min_length=1, max_length=1000)
+    disturbance: list[ReferenceEvent] = Field(default_factory=list, max_length=1000)
+    noise_std: OutputQuantity | None = None
+    noise_seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    requirements: ScenarioRequirements | None = None
+
+    @field_validator("duration")
+    @classmethod
+    def _dur(cls, v):
+        if not 0 < v <= MAX_DURATION_S:
+            raise ValueError(f"duration must be positive and at most {MAX_DURATION_S:g} s")
+        return v
+
+    @model_validator(mode="after")
+    def _times(self):
+        for ev in self.reference:
+            if ev.at + ev.ramp > self.duration:
+                raise ValueError(f"reference event at {ev.at:g} s (ramp {ev.ramp:g} s) ends after the scenario's "
+                                 f"duration {self.duration:g} s")
+        ats = [ev.at for ev in self.reference]
+        if ats != sorted(ats):
+            raise ValueError("reference events must be in time order")
+        return self
+
+
+class PIDGains(StrictModel):
+    """A PID in the dissertation's forms: (6-1) ``zoh`` or (5-1) ``tustin``; gains in V per output unit (and s)."""
+
+    form: Literal["zoh", "tustin"] = "zoh"
+    Kc: float = 1.0
+    Kp: float
+    Ki: float
+    Kd: float = 0.0
+    T: Seconds = 0.01
+    Ka: float = 0.0
+
+
+class ReferenceController(StrictModel):
+    """A published controller to simulate beside the design: C(z) = num/den at the plant's Ts, or a PID."""
+
+    name: str
+    source: str
+    num: list[float] | None = Field(default=None, min_length=1, max_length=50)
+    den: list[float] | None = Field(default=None, min_length=1, max_length=50)
+    pid: PIDGains | None = None
+    note: str | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        has_tf = self.num is not None or self.den is not None
+        if has_tf == (self.pid is not None):
+            raise ValueError("give either num and den, or pid")
+        if has_tf and (self.num is None or self.den is None):
+            raise ValueError("num and den go together")
+        if has_tf and (self.den[0] == 0 or len(self.num) > len(self.den)):
+            raise ValueError("num/den must be a proper transfer function with a nonzero leading denominator coefficient")
+        return self
+
+
+Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort"]
+
+
+def family_union():
+    """Discriminated union of every registered family's configuration model."""
+    from ..families import REGISTRY
+    models = tuple(f.config_model for f in REGISTRY.values())
+    if len(models) == 1:
+        return models[0]
+    return Annotated[Union[models], Field(discriminator="family")]
+
+
+class Spec(StrictModel):
+    """A spec: what a loop must do, and the controller family that should do it."""
+
+    description: str | None = None
+    plant: str
+    controller: family_union()  # type: ignore[valid-type]
+    actuator: Actuator
+    requirements: Requirements
+    scenarios: list[Scenario] = Field(min_length=1, max_length=100)
+    objective: Objective = "fastest_settling"
+    compare_with: ReferenceController | None = None
+    expect_infeasible: list[str] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _limits(self):
+        names = [s.name for s in self.scenarios]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"scenario names must be unique; repeated: {', '.join(sorted(dup))}")
+        return self

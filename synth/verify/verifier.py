@@ -1,0 +1,231 @@
+"""Exact closed-loop verification of a design against its spec.
+
+Every requirement is checked by its definition, never by the optimiser's
+surrogate: the loop is simulated with true saturation (and the design's
+back-calculation), step metrics follow STEPSPECS, margins are taken over every
+gain crossover up to Nyquist, zero steady-state error is the exact DC property
+of the closed loop.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analysis.loop import LoopAnalysis, analyze_loop
+from ..analysis.stepinfo import step_metrics
+from ..families.base import Design
+from ..problem import DesignProblem
+from ..sim.closedloop import simulate
+
+__all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario"]
+
+
+@dataclass(frozen=True)
+class RequirementResult:
+    """One requirement: its limit, the value achieved, and the verdict."""
+
+    name: str
+    limit: float
+    value: float
+    passed: bool
+    unit: str
+    kind: str = "max"  # "max": value <= limit; "min": value >= limit
+    step: int | None = None
+    detail: str = ""
+
+    @property
+    def slack(self) -> float:
+        """How far inside the limit the value is (negative: violated), in ``unit``."""
+        if self.kind == "max":
+            return self.limit - self.value
+        return self.value - self.limit
+
+    def to_dict(self) -> dict:
+        d = {"name": self.name, "limit": _j(self.limit), "value": _j(self.value), "passed": self.passed,
+             "unit": self.unit, "kind": self.kind, "slack": _j(self.slack)}
+        if self.step is not None:
+            d["step"] = self.step
+        if self.detail:
+            d["detail"] = self.detail
+        return d
+
+
+def _j(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
+
+
+def _check(name, value, limit, unit, kind="max", step=None, detail="") -> RequirementResult:
+    ok = (value <= limit) if kind == "max" else (value >= limit)
+    ok = bool(ok and not math.isnan(value))
+    return RequirementResult(name, float(limit), float(value), ok, unit, kind, step, detail)
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    plant: str
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    metrics: dict
+    requirements: list
+    csv: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed for r in self.requirements)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "plant": self.plant, "csv": self.csv, "metrics": self.metrics,
+                "requirements": [r.to_dict() for r in self.requirements], "passed": self.passed}
+
+
+@dataclass
+class Verification:
+    scenarios: list
+    loop: LoopAnalysis
+    frequency_requirements: list
+    diagnosis: list = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(s.passed for s in self.scenarios) and all(r.passed for r in self.frequency_requirements)
+
+    def failures(self) -> list:
+        out = []
+        for s in self.scenarios:
+            out += [(s.name, r) for r in s.requirements if not r.passed]
+        out += [("loop", r) for r in self.frequency_requirements if not r.passed]
+        return out
+
+    def worst(self, name: str):
+        """Largest value of requirement ``name`` over all scenarios and steps (None if never checked)."""
+        vals = [r.value for s in self.scenarios for r in s.requirements if r.name == name]
+        return max(vals) if vals else None
+
+    def frequency_dict(self) -> dict:
+        m = self.loop.margins
+        return {
+            "phase_margin_deg": m.phase_margin_deg,
+            "min_abs_phase_margin_deg": _j(m.min_abs_phase_margin_deg),
+            "gain_margin_db": m.gain_margin_db,
+            "gain_crossover_hz": m.gain_crossover_hz,
+            "phase_crossover_hz": m.phase_crossover_hz,
+            "crossovers": [c.to_dict() for c in m.crossovers],
+            "phase_crossovers": [c.to_dict() for c in m.phase_crossovers],
+            "out_of_band_crossovers": m.out_of_band_crossovers,
+            "peak_sensitivity": m.peak_sensitivity,
+            "peak_sensitivity_hz": m.peak_sensitivity_hz,
+            "disk_gain_margin": list(m.disk_gain_margin),
+            "disk_phase_margin_deg": _j(m.disk_phase_margin_deg),
+            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles],
+            "stable": self.loop.stable,
+            "requirements": [r.to_dict() for r in self.frequency_requirements],
+        }
+
+
+def simulate_scenario(problem: DesignProblem, design: Design, sc):
+    """Run one scenario of ``problem`` with ``design`` (true saturation, noise, disturbance)."""
+    return simulate(problem.plant_ss(), design.controller, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
+                    disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup)
+
+
+def verify(problem: DesignProblem, design: Design) -> Verification:
+    """Check ``design`` against every requirement of ``problem`` by its exact definition.
+
+    Returns
+    -------
+    Verification
+        Per-scenario trajectories, metrics and requirement verdicts, and the loop analysis.
+    """
+    plant = problem.plant
+    unit = plant.output_unit
+    loop = analyze_loop(plant.num, plant.den, design.num, design.den, plant.Ts, plant.band_hz,
+                        settling_band_pct=problem.requirements.settling_band)
+    req = problem.requirements
+    freq = []
+    pmax = float(np.max(np.abs(loop.closed_loop_poles))) if loop.closed_loop_poles.size else 0.0
+    freq.append(_check("closed_loop_stable", pmax, 1.0, "max |pole|", "max",
+                       detail="all closed-loop poles strictly inside the unit circle"))
+    if not loop.stable:
+        freq[-1] = RequirementResult("closed_loop_stable", 1.0, pmax, False, "max |pole|", "max", None,
+                                     "a closed-loop pole lies on or outside the unit circle")
+    if req.phase_margin_min is not None:
+        m = loop.margins
+        v = m.min_abs_phase_margin_deg
+        where = ", ".join(f"{c.hz:.4g} Hz: {c.phase_margin_deg:.1f} deg{'' if c.in_band else ' (outside band)'}"
+                          for c in m.crossovers) or "no gain crossover"
+        ok = loop.stable and v >= req.phase_margin_min
+        freq.append(RequirementResult("phase_margin", req.phase_margin_min, float(v), bool(ok), "deg", "min", None,
+                                      f"smallest |PM| over every crossover ({where})"))
+    if req.gain_margin_min is not None:
+        gm = loop.margins.gain_margin_db
+        v = abs(gm) if gm is not None else math.inf
+        freq.append(RequirementResult("gain_margin", req.gain_margin_min, float(v), bool(loop.stable and v >= req.gain_margin_min),
+                                      "dB", "min", None, "smallest |GM| over every phase crossover"))
+    if req.zero_steady_state_error:
+        numL = np.polymul(design.num, plant.num)
+        denL = np.polymul(design.den, plant.den)
+        n1, d1 = float(np.polyval(numL, 1.0)), float(np.polyval(denL, 1.0))
+        scale = max(np.sum(np.abs(denL)), 1e-300)
+        if not loop.stable:
+            sse = math.inf
+        elif abs(d1) <= 1e-9 * scale:
+            sse = 0.0
+        else:
+            sse = abs(d1 / (d1 + n1)) * 100 if (d1 + n1) != 0 else math.inf
+        freq.append(RequirementResult("zero_steady_state_error", 0.0, sse, bool(loop.stable and sse == 0.0), "%", "max",
+                                      None, "exact: |1 - T(1)| of the closed loop; zero iff the loop is stable and has integral action"))
+    results = []
+    for sc in problem.scenarios:
+        tr = simulate_scenario(problem, design, sc)
+        rq = sc.requirements
+        reqs = []
+        metrics = {"steps": [], "u_max_V": float(np.max(tr.u)), "u_min_V": float(np.min(tr.u)),
+                   "u_cmd_peak_V": float(np.max(np.abs(tr.u_cmd))),
+                   "saturated_fraction": float(np.mean((tr.u <= problem.u_min + 1e-12) | (tr.u >= problem.u_max - 1e-12)))}
+        first = int(np.searchsorted(sc.t, min(ev.at_s for ev in sc.events) - 1e-9))
+        err = sc.r[first:] - tr.y[first:]
+        metrics["tracking_error_max"] = float(np.max(np.abs(err)))
+        metrics["tracking_error_mean"] = float(np.mean(err))
+        metrics["tracking_error_rms"] = float(np.sqrt(np.mean(err ** 2)))
+        if rq.step_metrics:
+            for w in sc.windows:
+                # include the sample before the step (at the old level), so a response that is
+                # past 10 % at the step sample (direct feedthrough) still has its crossing interpolated
+                ka = w.k0 - 1 if w.k0 > 0 else w.k0
+                tt = sc.t[ka:w.k1] - sc.t[w.k0]
+                yy = tr.y[ka:w.k1] - w.start
+                if len(tt) < 2:
+                    continue
+                sm = step_metrics(tt, yy, yss=w.size, band_pct=rq.settling_band, target=w.size)
+                md = {"step": w.index, "at_s": float(sc.t[w.k0]), "from": w.start, "to": w.value,
+                      "overshoot_pct": sm.overshoot_pct, "rise_time_s": _j(sm.rise_time_s),
+                      "settling_time_s": _j(sm.settling_time_s), "peak_time_s": sm.peak_time_s,
+                      "undershoot_pct": sm.undershoot_pct, "final_value": sm.final_value + w.start,
+                      "steady_state_error_pct": sm.steady_state_error_pct, "window_s": float(tt[-1])}
+                metrics["steps"].append(md)
+                lbl = f"step {w.index}: {w.start:g} -> {w.value:g} {unit} at {sc.t[w.k0]:g} s"
+                if rq.overshoot_max is not None:
+                    reqs.append(_check("overshoot", sm.overshoot_pct, rq.overshoot_max, "%", step=w.index, detail=lbl))
+                if rq.rise_time_max is not None:
+                    reqs.append(_check("rise_time", sm.rise_time_s, rq.rise_time_max, "s", step=w.index, detail=lbl))
+                if rq.settling_time_max is not None:
+                    reqs.append(_check("settling_time", sm.settling_time_s, rq.settling_time_max, "s", step=w.index,
+                                       detail=f"{lbl}; {rq.settling_band:g} % band"))
+        if rq.tracking_error_max is not None:
+            reqs.append(_check("tracking_error", metrics["tracking_error_max"], rq.tracking_error_max, unit,
+                               detail="max |r - y| from the first reference event"))
+        reqs.append(RequirementResult("voltage", max(abs(problem.u_min), abs(problem.u_max)),
+                                      float(np.max(np.abs(tr.u))),
+                                      bool(np.all(tr.u >= problem.u_min) and np.all(tr.u <= problem.u_max)), "V", "max",
+                                      None, f"applied voltage within [{problem.u_min:g}, {problem.u_max:g}] V "
+                                            "(true saturation in the loop)"))
+        results.append(ScenarioResult(sc.name, plant.name, sc.t, sc.r, tr.y, tr.u, tr.u_cmd, metrics, reqs))
+    return Verification(results, loop, freq)

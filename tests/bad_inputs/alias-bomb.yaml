@@ -1,0 +1,12 @@
+# expect: aliases
+plant: ipmc1-position
+a: &a [x, x, x, x, x, x, x, x]
+b: &b [*a, *a, *a, *a, *a, *a, *a, *a]
+c: [*b, *b, *b, *b, *b, *b, *b, *b]
+controller: {family: pid}
+actuator: {min: -3 V, max: 3 V}
+requirements: {overshoot_max: 20 %}
+scenarios:
+  - name: s
+    duration: 10 s
+    reference: [{at: 1 s, value: 0.1 mm}]

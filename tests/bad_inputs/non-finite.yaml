@@ -1,0 +1,7 @@
+# expect: non-finite number
+plant: ipmc1-position
+controller: {family: pid}
+actuator: {min: -3 V, max: .inf}
+requirements: {overshoot_max: 20 %}
+scenarios:
+  - {name: s, duration: 10 s, reference: [{at: 1 s, value: 0.1 mm}]}

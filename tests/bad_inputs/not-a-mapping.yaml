@@ -1,0 +1,3 @@
+# expect: must be a YAML mapping
+- just
+- a list

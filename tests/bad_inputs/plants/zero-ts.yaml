@@ -1,0 +1,12 @@
+name: zero-ts
+description: test plant
+quantity: position
+input_unit: V
+output_unit: mm
+sample_time: 0
+published:
+  tf: {num: [0.1], den: [1, -0.5], source: test}
+use: tf
+use_reason: test
+identified_band_hz: [0.01, 5.0]
+provenance: test

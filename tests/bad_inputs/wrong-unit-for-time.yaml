@@ -1,0 +1,7 @@
+# expect: a time in s is expected
+plant: ipmc1-position
+controller: {family: pid}
+actuator: {min: -3 V, max: 3 V}
+requirements: {overshoot_max: 20 %, rise_time_max: 2.5 mm}
+scenarios:
+  - {name: s, duration: 10 s, reference: [{at: 1 s, value: 0.1 mm}]}
