@@ -191,6 +191,9 @@ def cmd_compile(args) -> int:
             print(f"  vs {pub['name']} ({pub['source']}): " + ", ".join(
                 f"{r['metric'].replace('_worst', '')} {_fmt(r['design'])} vs {_fmt(r['published'])} {r['unit']}"
                 for r in comp["table"]) + ("" if pub["passed"] else f"; published controller fails {len(pub['failures'])} requirement(s)"))
+        for o in c.get("other_designs", []):
+            print(f"  vs {o['family']} design {o['spec']}: settling {_fmt(o.get('settling_time_s_worst'))} s, overshoot "
+                  f"{_fmt(o.get('overshoot_pct_worst'))} %, PM {_fmt(o.get('phase_margin_deg'))} deg")
         print(f"  wrote {res.out_dir}/controller.json" + ("" if args.no_lock or not res.ok else
                                                          f" and {args.controllers}/{Path(spec).stem}.json"))
         if not res.ok:

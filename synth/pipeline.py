@@ -267,6 +267,8 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
         rver = verify(problem, rdesign)
         reference = (problem.compare_with, rdesign, rver)
     cert = certificate(problem, design, ver, history, diagnosis, reference)
+    if controllers_dir is not None:
+        cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
     for sd in cert["verification"]["scenarios"]:
         sd["csv"] = f"{sd['name']}.csv"
     cert["wall_s"] = time.perf_counter() - t0
@@ -281,12 +283,30 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     return res
 
 
+def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:
+    """Summaries of the committed certificates of other specs on the same plant (e.g. PID beside LQR)."""
+    out = []
+    for f in sorted(controllers_dir.glob("*.json")):
+        if f.stem == stem:
+            continue
+        try:
+            c = json.loads(f.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        if c.get("plant") == plant and "verification" in c:
+            out.append({"spec": c.get("spec"), "family": c.get("controller", {}).get("type"), "passed": c.get("passed"),
+                        **c["verification"].get("summary", {})})
+    return out
+
+
 def design_from_certificate(cert: dict) -> Design:
     """Rebuild the design a certificate holds (its error-to-voltage realisation and C(z))."""
     c = cert["controller"]
     s = c["state_space"]
-    ss = StateSpace(np.asarray(s["A"], float).reshape(len(s["B"]), len(s["B"])), np.asarray(s["B"], float),
-                    np.asarray(s["C"], float), float(s["D"]))
+    m = len(s["B"])
+    D = s["D"]
+    ss = StateSpace(np.asarray(s["A"], float).reshape(m, m), np.asarray(s["B"], float),
+                    np.asarray(s["C"], float), float(D) if not isinstance(D, list) else np.asarray(D, float))
     return Design(c["type"], {k: v for k, v in c.items() if k not in ("state_space",)}, ss,
                   np.asarray(s["anti_windup"], float), np.asarray(c["num"], float), np.asarray(c["den"], float),
                   {}, cert.get("method", ""))

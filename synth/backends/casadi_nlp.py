@@ -221,7 +221,7 @@ class LoopNLP:
         opts = {
             "expand": True, "print_time": False, "show_eval_warnings": False,
             "ipopt": {"print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory",
-                      "max_iter": 120, "max_cpu_time": 30.0, "tol": 1e-6,
+                      "max_iter": 100, "max_cpu_time": 15.0, "tol": 1e-6,
                       "acceptable_tol": 1e-4, "acceptable_iter": 5, "mu_strategy": "adaptive"},
         }
         self.solver = cs.nlpsol("synth_loop", "ipopt", nlp, opts)

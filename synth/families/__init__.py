@@ -3,13 +3,15 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from . import pid
+from . import lqr, pid
 
 __all__ = ["REGISTRY", "get_family"]
 
 REGISTRY = {
     "pid": SimpleNamespace(name="pid", config_model=pid.PIDConfig, synthesize=pid.synthesize,
                            reference_design=pid.reference_design),
+    "lqr": SimpleNamespace(name="lqr", config_model=lqr.LQRConfig, synthesize=lqr.synthesize,
+                           reference_design=lqr.reference_design),
 }
 
 

@@ -81,7 +81,7 @@ class PIDConfig(StrictModel):
     method: Literal["nlp", "classical"] = "nlp"
     starts: int = Field(default=3, ge=1, le=10)
     max_refinements: int = Field(default=3, ge=0, le=10)
-    settling_rounds: int = Field(default=3, ge=0, le=20)
+    settling_rounds: int = Field(default=2, ge=0, le=20)
 
     @model_validator(mode="after")
     def _checks(self):

@@ -3,15 +3,20 @@
 The loop, per sample k (all signals at the plant's sample time):
 
     y0    = C x                                   plant output before feedthrough
-    u_cmd = Cc xc + Dc (r - d - n - y0 - D sat(u_cmd))   solved exactly (algebraic loop)
+    ym    = y0 + D sat(u_cmd) + d + n              what the sensor reads
+    u_cmd = Cc xc + Dr r + Dy ym                   solved exactly (algebraic loop)
     u     = sat(u_cmd)                             voltage actually applied
     y     = y0 + D u + d                           noise-free output (with output disturbance d)
-    xc'   = Ac xc + Bc (r - y - n) + Baw (u - u_cmd)   back-calculation enters through Baw
+    xc'   = Ac xc + Br r + By ym + Baw (u - u_cmd) back-calculation enters through Baw
     x'    = A x + B u
 
+A controller is either error-driven (``B`` a vector, ``D`` a scalar: input r - ym) or
+two-input (``B`` of shape (m, 2), ``D`` of length 2: inputs r and ym), which covers
+observer-based designs such as the integrator-augmented LQR.
+
 The algebraic loop of a plant with direct feedthrough (eap-position) is solved in
-closed form: f(u) = u + Dc D sat(u) is monotone when 1 + Dc D > 0, so the
-unsaturated solution is tried first and the saturated branch otherwise.
+closed form: u_cmd = v - Dy D sat(u_cmd) with v the rest, and f(u) = u + g sat(u),
+g = -Dy D, is monotone when 1 + g > 0, so u = sat(v / (1 + g)) exactly.
 
 The kernel is compiled with numba and runs a batch of loops at once; plants of
 different order are zero-padded, which leaves their responses unchanged.
@@ -23,7 +28,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["StateSpace", "Trajectory", "simulate", "simulate_batch", "tf_to_ss", "pad_ss"]
+__all__ = ["StateSpace", "Trajectory", "simulate", "simulate_batch", "tf_to_ss", "pad_ss", "two_input",
+           "closed_loop_matrices"]
 
 
 @dataclass(frozen=True)
@@ -91,8 +97,18 @@ class Trajectory:
     u_cmd: np.ndarray
 
 
+def two_input(ss: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """(B2, D2) of a controller with inputs (r, ym); an error-driven controller gets B2 = [B, -B]."""
+    B = np.asarray(ss.B, float)
+    D = np.atleast_1d(np.asarray(ss.D, float))
+    if B.ndim == 1 or (B.ndim == 2 and B.shape[1] == 1 and D.size == 1):
+        b = B.reshape(-1)
+        return np.column_stack([b, -b]), np.array([D[0], -D[0]])
+    return B.reshape(B.shape[0], 2), D.reshape(2)
+
+
 @numba.njit(cache=True, fastmath=False)
-def _kernel(A, B, C, D, Ac, Bc, Cc, Dc, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
+def _kernel(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
     nb = A.shape[0]
     n = A.shape[1]
     m = Ac.shape[1]
@@ -106,7 +122,7 @@ def _kernel(A, B, C, D, Ac, Bc, Cc, Dc, Baw, r, d, noise, umin, umax, y_out, u_o
             x[i] = 0.0
         for i in range(m):
             xc[i] = 0.0
-        g = Dc[b] * D[b]
+        g = -Dy[b] * D[b]
         for k in range(N):
             y0 = 0.0
             for i in range(n):
@@ -114,20 +130,17 @@ def _kernel(A, B, C, D, Ac, Bc, Cc, Dc, Baw, r, d, noise, umin, umax, y_out, u_o
             v = 0.0
             for i in range(m):
                 v += Cc[b, i] * xc[i]
-            v += Dc[b] * (r[b, k] - d[b, k] - noise[b, k] - y0)
-            uc = v / (1.0 + g)
-            if uc > umax[b]:
+            v += Dr[b] * r[b, k] + Dy[b] * (y0 + d[b, k] + noise[b, k])
+            u = v / (1.0 + g)
+            if u > umax[b]:
                 u = umax[b]
-                uc = v - g * u
-            elif uc < umin[b]:
+            elif u < umin[b]:
                 u = umin[b]
-                uc = v - g * u
-            else:
-                u = uc
+            uc = v - g * u
             y = y0 + D[b] * u + d[b, k]
-            e = r[b, k] - y - noise[b, k]
+            ym = y + noise[b, k]
             for i in range(m):
-                s = Bc[b, i] * e + Baw[b, i] * (u - uc)
+                s = Br[b, i] * r[b, k] + By[b, i] * ym + Baw[b, i] * (u - uc)
                 for j in range(m):
                     s += Ac[b, i, j] * xc[j]
                 xcn[i] = s
@@ -154,7 +167,8 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     plants : list of StateSpace
         Discrete plant models (V in, output unit out), all at the same sample time.
     controllers : list of StateSpace or StateSpace
-        Error-to-voltage controllers, one per plant or one for all.
+        Controllers, one per plant or one for all: error-driven (input r - ym) or
+        two-input (inputs r, ym; ``B`` of shape (m, 2), ``D`` of length 2).
     r : ndarray, shape (N,) or (batch, N)
         Reference, output unit.
     u_limits : tuple of float or ndarray
@@ -177,17 +191,31 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     n = max(1, max(p.n for p in plants))
     m = max(1, max(c.n for c in controllers))
     P = [pad_ss(p, n) if p.n else pad_ss(StateSpace(np.zeros((1, 1)), np.zeros(1), np.zeros(1), p.D), n) for p in plants]
-    K = [pad_ss(c, m) if c.n else pad_ss(StateSpace(np.zeros((1, 1)), np.zeros(1), np.zeros(1), c.D), m) for c in controllers]
+    K = []
+    for c in controllers:
+        B2, D2 = two_input(c)
+        if c.n == 0:
+            c2 = StateSpace(np.zeros((1, 1)), np.zeros((1, 2)), np.zeros(1), D2)
+        else:
+            c2 = StateSpace(np.asarray(c.A, float), B2, np.asarray(c.C, float), D2)
+        if c2.n < m:
+            A_ = np.zeros((m, m)); A_[: c2.n, : c2.n] = c2.A
+            B_ = np.zeros((m, 2)); B_[: c2.n] = c2.B
+            C_ = np.zeros(m); C_[: c2.n] = c2.C
+            c2 = StateSpace(A_, B_, C_, D2)
+        K.append(c2)
     A = np.ascontiguousarray(np.stack([p.A for p in P]))
     B = np.ascontiguousarray(np.stack([p.B for p in P]))
     C = np.ascontiguousarray(np.stack([p.C for p in P]))
     D = np.array([p.D for p in P], float)
     Ac = np.ascontiguousarray(np.stack([c.A for c in K]))
-    Bc = np.ascontiguousarray(np.stack([c.B for c in K]))
+    Br = np.ascontiguousarray(np.stack([c.B[:, 0] for c in K]))
+    By = np.ascontiguousarray(np.stack([c.B[:, 1] for c in K]))
     Cc = np.ascontiguousarray(np.stack([c.C for c in K]))
-    Dc = np.array([c.D for c in K], float)
-    if np.any(1.0 + Dc * D <= 0):
-        raise ValueError("the loop is ill-posed: 1 + Dc*D <= 0 for the controller and plant feedthroughs")
+    Dr = np.array([c.D[0] for c in K], float)
+    Dy = np.array([c.D[1] for c in K], float)
+    if np.any(1.0 - Dy * D <= 0):
+        raise ValueError("the loop is ill-posed: 1 - Dy*D <= 0 for the controller and plant feedthroughs")
     r = np.atleast_2d(np.asarray(r, float))
     N = r.shape[1]
     r = np.ascontiguousarray(np.broadcast_to(r, (nb, N)))
@@ -204,7 +232,7 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     y = np.empty((nb, N))
     u = np.empty((nb, N))
     uc = np.empty((nb, N))
-    _kernel(A, B, C, D, Ac, Bc, Cc, Dc, aw, r, d, w, umin, umax, y, u, uc)
+    _kernel(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, aw, r, d, w, umin, umax, y, u, uc)
     return y, u, uc
 
 
@@ -214,3 +242,30 @@ def simulate(plant: StateSpace, controller: StateSpace, t: np.ndarray, r: np.nda
     y, u, uc = simulate_batch([plant], [controller], r, u_limits=u_limits, disturbance=disturbance,
                               noise=noise, anti_windup=None if anti_windup is None else [anti_windup])
     return Trajectory(np.asarray(t, float), np.asarray(r, float), y[0], u[0], uc[0])
+
+
+def closed_loop_matrices(plant: StateSpace, controller: StateSpace):
+    """Linear closed loop (no saturation) from r to (y, u): matrices (A, B, Cy, Dy, Cu, Du).
+
+    States are [plant x; controller xc]. Used for internal stability (all modes, observer
+    included) and the exact DC gain from r to y.
+    """
+    B2, D2 = two_input(controller)
+    Dr, Dyc = D2
+    n, m = plant.n, controller.n
+    Cp = np.asarray(plant.C, float).reshape(1, n)
+    Bp = np.asarray(plant.B, float).reshape(n, 1)
+    Ac = np.asarray(controller.A, float).reshape(m, m)
+    Cc = np.asarray(controller.C, float).reshape(1, m)
+    g = 1.0 - Dyc * plant.D
+    # u = (Cc xc + Dr r + Dyc Cp x) / g ; y = Cp x + D u
+    Ku_x = Dyc * Cp / g
+    Ku_c = Cc / g
+    Ku_r = Dr / g
+    A = np.block([[np.asarray(plant.A, float).reshape(n, n) + Bp @ Ku_x, Bp @ Ku_c],
+                  [B2[:, 1:2] @ (Cp + plant.D * Ku_x), Ac + B2[:, 1:2] @ (plant.D * Ku_c)]])
+    B = np.vstack([Bp * Ku_r, B2[:, 0:1] + B2[:, 1:2] * plant.D * Ku_r])
+    Cy = np.hstack([Cp + plant.D * Ku_x, plant.D * Ku_c])
+    Dyr = plant.D * Ku_r
+    Cu = np.hstack([Ku_x, Ku_c])
+    return A, B, Cy, float(Dyr), Cu, float(Ku_r)

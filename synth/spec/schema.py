@@ -136,6 +136,14 @@ class PIDGains(StrictModel):
     Ka: float = 0.0
 
 
+class LQRGains(StrictModel):
+    """A published LQR by its weights: Q = q I on [x; z], R = r, observer poles divided by observer_factor."""
+
+    q: float = Field(gt=0)
+    r: float = Field(default=1.0, gt=0)
+    observer_factor: float = Field(default=10.0, gt=1)
+
+
 class ReferenceController(StrictModel):
     """A published controller to simulate beside the design: C(z) = num/den at the plant's Ts, or a PID."""
 
@@ -144,13 +152,14 @@ class ReferenceController(StrictModel):
     num: list[float] | None = Field(default=None, min_length=1, max_length=50)
     den: list[float] | None = Field(default=None, min_length=1, max_length=50)
     pid: PIDGains | None = None
+    lqr: LQRGains | None = None
     note: str | None = None
 
     @model_validator(mode="after")
     def _one_form(self):
         has_tf = self.num is not None or self.den is not None
-        if has_tf == (self.pid is not None):
-            raise ValueError("give either num and den, or pid")
+        if int(has_tf) + int(self.pid is not None) + int(self.lqr is not None) != 1:
+            raise ValueError("give exactly one of: num and den, pid, lqr")
         if has_tf and (self.num is None or self.den is None):
             raise ValueError("num and den go together")
         if has_tf and (self.den[0] == 0 or len(self.num) > len(self.den)):

@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Union
 
-from pydantic import BeforeValidator
+from pydantic import BeforeValidator, WithJsonSchema
 
 from ..units import UnitError, parse_quantity
 
@@ -28,11 +29,25 @@ def _output_qty(v):
     return v
 
 
-Seconds = Annotated[float, _q("s")]
-Volts = Annotated[float, _q("V")]
-Percent = Annotated[float, _q("%")]
-Degrees = Annotated[float, _q("deg")]
-Decibels = Annotated[float, _q("dB")]
-Hertz = Annotated[float, _q("Hz")]
-OutputQuantity = Annotated[Union[float, str], BeforeValidator(_output_qty)]
+def _schema(unit: str, example: str):
+    from ..units import UNITS
+    dim = UNITS[unit][0]
+    units = sorted((u for u, (d, _) in UNITS.items() if d == dim), key=len, reverse=True)
+    alt = "|".join(re.escape(u) for u in units)
+    return WithJsonSchema({"anyOf": [{"type": "number"},
+                                     {"type": "string", "pattern": rf"^\s*{_NUM}\s*({alt})?\s*$"}],
+                           "description": f"a {dim} in {unit}, or a string with a unit such as {example!r}"})
+
+
+_NUM = r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?"
+
+Seconds = Annotated[float, _q("s"), _schema("s", "2.5 s")]
+Volts = Annotated[float, _q("V"), _schema("V", "3 V")]
+Percent = Annotated[float, _q("%"), _schema("%", "20 %")]
+Degrees = Annotated[float, _q("deg"), _schema("deg", "60 deg")]
+Decibels = Annotated[float, _q("dB"), _schema("dB", "6 dB")]
+Hertz = Annotated[float, _q("Hz"), _schema("Hz", "5 Hz")]
+OutputQuantity = Annotated[Union[float, str], BeforeValidator(_output_qty),
+                           WithJsonSchema({"anyOf": [{"type": "number"}, {"type": "string"}],
+                                           "description": "a value of the plant's output, e.g. '0.6 mm' or '100 uN'"})]
 

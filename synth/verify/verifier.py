@@ -17,7 +17,7 @@ from ..analysis.loop import LoopAnalysis, analyze_loop
 from ..analysis.stepinfo import step_metrics
 from ..families.base import Design
 from ..problem import DesignProblem
-from ..sim.closedloop import simulate
+from ..sim.closedloop import closed_loop_matrices, simulate
 
 __all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario"]
 
@@ -150,38 +150,34 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
                         settling_band_pct=problem.requirements.settling_band)
     req = problem.requirements
     freq = []
-    pmax = float(np.max(np.abs(loop.closed_loop_poles))) if loop.closed_loop_poles.size else 0.0
-    freq.append(_check("closed_loop_stable", pmax, 1.0, "max |pole|", "max",
-                       detail="all closed-loop poles strictly inside the unit circle"))
-    if not loop.stable:
-        freq[-1] = RequirementResult("closed_loop_stable", 1.0, pmax, False, "max |pole|", "max", None,
-                                     "a closed-loop pole lies on or outside the unit circle")
+    # internal stability from the full closed-loop realisation (observer and hidden modes included)
+    Acl, Bcl, Cy, Dyr, _, _ = closed_loop_matrices(problem.plant_ss(), design.controller)
+    eig = np.linalg.eigvals(Acl) if Acl.size else np.zeros(0)
+    pmax = float(np.max(np.abs(eig))) if eig.size else 0.0
+    stable = pmax < 1.0
+    freq.append(RequirementResult("closed_loop_stable", 1.0, pmax, bool(stable), "max |pole|", "max", None,
+                                  "all closed-loop poles (plant and controller states) strictly inside the unit circle"))
     if req.phase_margin_min is not None:
         m = loop.margins
         v = m.min_abs_phase_margin_deg
         where = ", ".join(f"{c.hz:.4g} Hz: {c.phase_margin_deg:.1f} deg{'' if c.in_band else ' (outside band)'}"
                           for c in m.crossovers) or "no gain crossover"
-        ok = loop.stable and v >= req.phase_margin_min
+        ok = stable and v >= req.phase_margin_min
         freq.append(RequirementResult("phase_margin", req.phase_margin_min, float(v), bool(ok), "deg", "min", None,
                                       f"smallest |PM| over every crossover ({where})"))
     if req.gain_margin_min is not None:
         gm = loop.margins.gain_margin_db
         v = abs(gm) if gm is not None else math.inf
-        freq.append(RequirementResult("gain_margin", req.gain_margin_min, float(v), bool(loop.stable and v >= req.gain_margin_min),
+        freq.append(RequirementResult("gain_margin", req.gain_margin_min, float(v), bool(stable and v >= req.gain_margin_min),
                                       "dB", "min", None, "smallest |GM| over every phase crossover"))
     if req.zero_steady_state_error:
-        numL = np.polymul(design.num, plant.num)
-        denL = np.polymul(design.den, plant.den)
-        n1, d1 = float(np.polyval(numL, 1.0)), float(np.polyval(denL, 1.0))
-        scale = max(np.sum(np.abs(denL)), 1e-300)
-        if not loop.stable:
-            sse = math.inf
-        elif abs(d1) <= 1e-9 * scale:
-            sse = 0.0
+        if stable:
+            T1 = float((Cy @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl)).item() + Dyr)
+            sse = abs(1.0 - T1) * 100.0
         else:
-            sse = abs(d1 / (d1 + n1)) * 100 if (d1 + n1) != 0 else math.inf
-        freq.append(RequirementResult("zero_steady_state_error", 0.0, sse, bool(loop.stable and sse == 0.0), "%", "max",
-                                      None, "exact: |1 - T(1)| of the closed loop; zero iff the loop is stable and has integral action"))
+            sse = math.inf
+        freq.append(RequirementResult("zero_steady_state_error", 0.0, sse, bool(stable and sse <= 1e-8), "%", "max",
+                                      None, "|1 - T(1)| of the closed loop from r to y (zero up to rounding, 1e-8 %)"))
     results = []
     for sc in problem.scenarios:
         tr = simulate_scenario(problem, design, sc)

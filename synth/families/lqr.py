@@ -1,0 +1,291 @@
+"""LQR family: the integrator-augmented discrete LQR with an observer of eq. (5-5).
+
+Plant basis: the controllable canonical realisation of the plant's discrete transfer
+function (:func:`synth.sim.closedloop.tf_to_ss`), x(k+1) = A x + B u, y = C x. With that
+basis Q = 0.001 I, R = 1 on ipmc-position-ct reproduces the published Ki = 0.031286 to
+0.2 % (Section 5.4); Kx depends on the basis, which the dissertation does not state.
+
+Augmented system (5-5): [x; z](k+1) = [[A, 0], [CA, 1]] [x; z] + [B; CB] u - [0; 1] r,
+z(k) = z(k-1) + y(k) - r(k-1). Control law (5-7): u = -Kx x_hat - Ki z.
+Observer: prediction form x_hat(k+1) = A x_hat + B u + L (y - C x_hat), with poles at
+the n slowest closed-loop poles divided by ``observer_factor`` (the dissertation's
+"10 times faster": 0.1 E), or a steady-state Kalman gain from stated noise covariances.
+The observer is driven by the *applied* (saturated) voltage through the anti-windup
+vector, and the integrator can have back-calculation (gain Ka).
+
+Weight selection (why not an NLP with the Riccati equation inside): the requirements are
+checked by their exact definitions, which are piecewise in the weights (STEPSPECS
+interpolation indices, the set of crossovers changes); only two or three log-weights
+are free and every candidate costs one DARE and a few milliseconds of simulation. So
+the tool searches the log-weights directly -- a grid, then Nelder-Mead on the exact
+worst settling time with the exact requirement violations as penalties -- and every
+candidate is a verified design. DARE solutions come from scipy (python-control's dlqr).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal
+
+import control as ct
+import numpy as np
+from pydantic import Field, model_validator
+from scipy.optimize import minimize
+from scipy.signal import place_poles
+
+from ..errors import SpecError
+from ..problem import DesignProblem
+from ..sim.closedloop import StateSpace, tf_to_ss
+from ..spec.validate import StrictModel
+from .base import Design, Tightening
+
+__all__ = ["LQRConfig", "LQRWeights", "lqr_design", "synthesize", "reference_design"]
+
+
+class LQRWeights(StrictModel):
+    """Q and R of the augmented LQR.
+
+    ``structure: identity`` is Q = q I on [x; z] (the dissertation's); ``output`` is
+    Q = diag(q C^T C, q_i) plus 1e-9 I for definiteness. A weight given as [low, high]
+    is searched (log scale); a number is fixed. R is fixed (only ratios matter).
+    """
+
+    structure: Literal["identity", "output"] = "output"
+    q: float | tuple[float, float] = (1e-4, 1e2)
+    q_i: float | tuple[float, float] = (1e-6, 1e1)
+    r: float = Field(default=1.0, gt=0)
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        for k in ("q", "q_i"):
+            v = getattr(self, k)
+            if isinstance(v, tuple):
+                if not (0 < v[0] < v[1] and math.isfinite(v[1])):
+                    raise ValueError(f"range of {k} must be [low, high] with 0 < low < high")
+            elif not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"{k} must be positive")
+        return self
+
+
+class KalmanNoise(StrictModel):
+    """Noise covariances for a steady-state Kalman observer: input (V^2) and measurement (unit^2)."""
+
+    process: float = Field(gt=0)
+    measurement: float = Field(gt=0)
+
+
+class LQRConfig(StrictModel):
+    """The ``controller:`` block of an LQR spec."""
+
+    family: Literal["lqr"]
+    weights: LQRWeights = LQRWeights()
+    observer: Literal["poles", "kalman"] = "poles"
+    observer_factor: float | tuple[float, float] = 10.0
+    kalman: KalmanNoise | None = None
+    anti_windup: float = Field(default=0.0, ge=0)
+    grid: int = Field(default=6, ge=2, le=25)
+    refine_evaluations: int = Field(default=40, ge=0, le=500)
+    max_refinements: int = Field(default=0, ge=0, le=0)
+
+    @model_validator(mode="after")
+    def _kalman(self):
+        if self.observer == "kalman" and self.kalman is None:
+            raise ValueError("observer: kalman needs 'kalman: {process: ..., measurement: ...}'")
+        f = self.observer_factor
+        lo, hi = (f, f) if not isinstance(f, tuple) else f
+        if not (1 < lo <= hi <= 1000):
+            raise ValueError("observer_factor must be in (1, 1000] (a number, or [low, high] to search)")
+        return self
+
+
+def _plant_matrices(problem: DesignProblem):
+    G = problem.plant_ss()
+    if G.D != 0:
+        raise SpecError(f"the lqr family needs a strictly proper plant; {problem.plant.name} has direct feedthrough "
+                        f"D = {G.D:.4g}")
+    return G.A, G.B.reshape(-1, 1), G.C.reshape(1, -1)
+
+
+def _Q(weights: LQRWeights, q: float, qi: float, C: np.ndarray) -> np.ndarray:
+    n = C.shape[1]
+    if weights.structure == "identity":
+        return q * np.eye(n + 1)
+    Q = np.zeros((n + 1, n + 1))
+    Q[:n, :n] = q * (C.T @ C) + 1e-9 * np.eye(n)
+    Q[n, n] = qi
+    return Q
+
+
+def _slowest(E: np.ndarray, n: int) -> np.ndarray:
+    """The n slowest of the n+1 closed-loop poles, dropping the fastest real one so pairs stay whole."""
+    real = [i for i, p in enumerate(E) if abs(p.imag) < 1e-12]
+    if real:
+        drop = min(real, key=lambda i: abs(E[i]))
+        return np.array([p for i, p in enumerate(E) if i != drop])
+    # all complex (n + 1 even): replace the fastest pair by two real poles of the same magnitude
+    order = np.argsort(np.abs(E))
+    keep = [E[i] for i in order[2:]]
+    return np.array(keep + [abs(E[order[0]])])[:n]
+
+
+def lqr_design(problem: DesignProblem, q: float, qi: float, cfg: LQRConfig, method: str = "search",
+               factor: float | None = None) -> Design:
+    """The LQR-with-observer controller for weights (q, q_i) as a two-input (r, y) -> u design.
+
+    Returns
+    -------
+    Design
+        ``controller`` has states [x_hat (n), z(k-1), r(k-1)]; ``num``/``den`` is the
+        feedback part -C_y(z), so L = (num/den) G is the loop broken at the plant input.
+    """
+    A, B, C = _plant_matrices(problem)
+    if factor is None:
+        factor = cfg.observer_factor if not isinstance(cfg.observer_factor, tuple) else cfg.observer_factor[1]
+    n = A.shape[0]
+    Ai = np.block([[A, np.zeros((n, 1))], [C @ A, np.ones((1, 1))]])
+    Bi = np.vstack([B, C @ B])
+    Q = _Q(cfg.weights, q, qi, C)
+    R = np.array([[cfg.weights.r]])
+    K, _, E = ct.dlqr(Ai, Bi, Q, R)
+    K = np.asarray(K).reshape(1, n + 1)
+    Kx, Ki = K[:, :n], float(K[0, n])
+    if cfg.observer == "kalman":
+        W = cfg.kalman.process * (B @ B.T) + 1e-12 * np.eye(n)
+        V = np.array([[cfg.kalman.measurement]])
+        Lt, _, obs = ct.dlqe(A, np.eye(n), C, W, V)
+        L = A @ np.asarray(Lt).reshape(n, 1)     # prediction form from the filter gain
+        obs_poles = np.linalg.eigvals(A - L @ C)
+    else:
+        obs_poles = _slowest(np.asarray(E), n) / factor
+        # place_poles wants distinct poles; separate repeated ones by a hair
+        for i in range(1, len(obs_poles)):
+            for j in range(i):
+                if abs(obs_poles[i] - obs_poles[j]) < 1e-9:
+                    obs_poles[i] *= (1 + 1e-6 * (i + 1))
+        L = place_poles(A.T, C.T, obs_poles, method="YT").gain_matrix.T
+    # controller states [x_hat, z_prev, r_prev]
+    m = n + 2
+    Ac = np.zeros((m, m))
+    Ac[:n, :n] = A - B @ Kx - L @ C
+    Ac[:n, n] = -B[:, 0] * Ki
+    Ac[:n, n + 1] = B[:, 0] * Ki
+    Ac[n, n] = 1.0
+    Ac[n, n + 1] = -1.0
+    Bc = np.zeros((m, 2))
+    Bc[:n, 1] = (L - B * Ki)[:, 0]
+    Bc[n, 1] = 1.0
+    Bc[n + 1, 0] = 1.0
+    Cc = np.concatenate([-Kx[0], [-Ki, Ki]])
+    Dc = np.array([0.0, -Ki])
+    ss = StateSpace(Ac, Bc, Cc, Dc)
+    aw = np.concatenate([B[:, 0], [cfg.anti_windup * 1.0, 0.0]])
+    # feedback part C_y(z) from y to u; the loop at the plant input is -C_y G
+    sys_y = ct.ss(Ac, Bc[:, 1:2], Cc.reshape(1, -1), Dc[1], problem.Ts)
+    tf_y = ct.minreal(ct.ss2tf(sys_y), tol=1e-9, verbose=False)
+    num = -np.asarray(tf_y.num[0][0], float)
+    den = np.asarray(tf_y.den[0][0], float)
+    params = {"K": [float(v) for v in K[0]], "Kx": [float(v) for v in Kx[0]], "Ki": Ki,
+              "L": [float(v) for v in L[:, 0]], "Q": Q.tolist(), "R": R.tolist(), "q": float(q), "q_i": float(qi),
+              "weights_structure": cfg.weights.structure, "observer": cfg.observer, "observer_factor": float(factor) if cfg.observer == "poles" else None,
+              "observer_poles": [[float(p.real), float(p.imag)] for p in obs_poles],
+              "controller_poles": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(Ai - Bi @ K)],
+              "Ka": cfg.anti_windup, "plant_basis": "controllable canonical form of the discrete transfer function",
+              "state_order": "x_hat (n), z(k-1), r(k-1)"}
+    return Design("lqr", params, ss, aw, num, den, {}, method)
+
+
+def _best(evals):
+    """Best verified candidate by merit; the least-violating one if none verified."""
+    ok = [e for e in evals if e[2]]
+    return min(ok or evals, key=lambda e: e[0])[1]
+
+
+def _fixed_or_range(v):
+    return (v, v) if not isinstance(v, tuple) else v
+
+
+def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *, warm: Design | None = None,
+               cache: dict | None = None) -> Design:
+    """Choose the LQR weights for ``problem`` by a search whose every candidate is verified exactly."""
+    from ..verify.verifier import verify
+    cfg: LQRConfig = problem.controller
+    _plant_matrices(problem)
+    t0 = time.perf_counter()
+    qr = _fixed_or_range(cfg.weights.q)
+    qir = _fixed_or_range(cfg.weights.q_i) if cfg.weights.structure == "output" else (1.0, 1.0)
+    fr = _fixed_or_range(cfg.observer_factor) if cfg.observer == "poles" else (10.0, 10.0)
+    lo = np.log10([qr[0], qir[0], fr[0]])
+    hi = np.log10([qr[1], qir[1], fr[1]])
+    dims = [i for i in range(3) if hi[i] > lo[i]]
+    evals = []
+
+    def params(v):
+        q, qi, f = (10 ** x for x in v)
+        return q, (q if cfg.weights.structure == "identity" else qi), f
+
+    def merit(v):
+        q, qi, f = params(v)
+        try:
+            d = lqr_design(problem, q, qi, cfg, factor=f)
+            ver = verify(problem, d)
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError):
+            evals.append((math.inf, v.copy(), False))
+            return 1e9
+        viol = 0.0
+        for _, r in ver.failures():
+            if math.isfinite(r.value) and r.limit != 0:
+                viol += abs(r.slack) / abs(r.limit)
+            else:
+                viol += 10.0
+        ts = ver.worst("settling_time")
+        ts = ts if (ts is not None and math.isfinite(ts)) else 1e3
+        obj = ts if problem.objective in ("fastest_settling", "itae", "iae", "ise") else \
+            max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)
+        m = obj + 100.0 * viol
+        evals.append((m, v.copy(), ver.passed))
+        return m
+
+    x_best = lo.copy()
+    if not dims:
+        merit(x_best)
+    else:
+        axes = [np.linspace(lo[i], hi[i], cfg.grid) for i in dims]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(dims))
+        for g in grid:
+            v = lo.copy()
+            v[dims] = g
+            merit(v)
+        x_best = _best(evals)
+        if cfg.refine_evaluations:
+            lo_d, hi_d = lo[dims], hi[dims]
+
+            def f(y):
+                v = lo.copy()
+                v[dims] = np.clip(y, lo_d, hi_d)
+                return merit(v)
+            step = (hi_d - lo_d) / max(cfg.grid - 1, 1)
+            simplex = [x_best[dims]] + [x_best[dims] + np.eye(len(dims))[k] * step[k] * 0.5 for k in range(len(dims))]
+            minimize(f, x_best[dims], method="Nelder-Mead",
+                     options={"maxfev": cfg.refine_evaluations, "initial_simplex": np.array(simplex),
+                              "xatol": 1e-3, "fatol": 1e-4})
+            x_best = _best(evals)
+    q, qi, fac = params(x_best)
+    d = lqr_design(problem, q, qi, cfg, factor=fac)
+    solver = {"backend": "scipy DARE + exact-verification search (grid, Nelder-Mead)", "status": "done",
+              "success": True, "iterations": len(evals), "wall_s": time.perf_counter() - t0,
+              "objective": float(min(e[0] for e in evals)), "evaluations": len(evals),
+              "feasible_evaluations": int(sum(1 for e in evals if e[2]))}
+    return Design(d.family, d.parameters, d.controller, d.anti_windup, d.num, d.den, solver, "search")
+
+
+def reference_design(problem: DesignProblem, ref) -> Design:
+    """A published controller for comparison: an LQR by its weights, or a PID/transfer function."""
+    if getattr(ref, "lqr", None) is not None:
+        w = ref.lqr
+        cfg = LQRConfig(family="lqr", weights=LQRWeights(structure="identity", q=w.q, q_i=w.q, r=w.r),
+                        observer_factor=w.observer_factor)
+        d = lqr_design(problem, w.q, w.q, cfg, method="published", factor=w.observer_factor)
+        return Design("published-lqr", d.parameters, d.controller, d.anti_windup, d.num, d.den,
+                      {"backend": "published"}, "published")
+    from .pid import reference_design as pid_ref
+    return pid_ref(problem, ref)

@@ -1,0 +1,40 @@
+"""Integrator-augmented LQR with observer (Section 5.4)."""
+import numpy as np
+import pytest
+
+from synth.families.lqr import LQRConfig, LQRWeights, lqr_design
+from synth.sim.closedloop import closed_loop_matrices
+from synth.spec.load import load_problem
+
+
+@pytest.fixture(scope="module")
+def ct_problem():
+    return load_problem("specs/ipmc-position-ct-lqr.yaml")
+
+
+def test_section_5_4_integral_gain_reproduced(ct_problem):
+    # Q = 0.001 I (5 x 5), R = 1 on ipmc-position-ct, ZOH at 4 ms: published Ki = 0.031286
+    cfg = LQRConfig(family="lqr", weights=LQRWeights(structure="identity", q=0.001, q_i=0.001, r=1.0))
+    d = lqr_design(ct_problem, 0.001, 0.001, cfg, factor=10.0)
+    assert d.parameters["Ki"] == pytest.approx(0.031286, rel=0.01)
+    assert len(d.parameters["Kx"]) == 4
+
+
+def test_observer_poles_are_controller_poles_divided_by_factor(ct_problem):
+    cfg = LQRConfig(family="lqr", weights=LQRWeights(structure="identity", q=0.001, q_i=0.001))
+    d = lqr_design(ct_problem, 0.001, 0.001, cfg, factor=10.0)
+    ctrl = np.array([complex(*p) for p in d.parameters["controller_poles"]])
+    obs = np.array([complex(*p) for p in d.parameters["observer_poles"]])
+    assert len(obs) == 4
+    for p in obs:
+        assert np.min(np.abs(ctrl / 10 - p)) < 1e-6 * max(1, abs(p)) + 1e-9
+
+
+def test_closed_loop_is_separation_of_controller_and_observer(ct_problem):
+    cfg = LQRConfig(family="lqr", weights=LQRWeights(structure="identity", q=0.001, q_i=0.001))
+    d = lqr_design(ct_problem, 0.001, 0.001, cfg, factor=10.0)
+    A, *_ = closed_loop_matrices(ct_problem.plant_ss(), d.controller)
+    eig = np.linalg.eigvals(A)
+    expected = [complex(*p) for p in d.parameters["controller_poles"] + d.parameters["observer_poles"]] + [0.0]
+    for p in expected:
+        assert np.min(np.abs(eig - p)) < 1e-6

@@ -1,0 +1,90 @@
+"""CLI contracts of `synth plants`, `synth analyze` and `synth schema`."""
+import json
+
+import pytest
+
+from synth.cli import main
+
+
+def _run(capsys, *args):
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_plants_json_lists_all_thirteen_with_contract_fields(capsys):
+    code, out, _ = _run(capsys, "plants", "--json")
+    assert code == 0
+    plants = json.loads(out)
+    assert len(plants) == 13
+    for p in plants:
+        for k in ("name", "Ts", "poles", "zeros", "dc_gain", "input_unit", "output_unit", "source", "checks"):
+            assert k in p, (p["name"], k)
+        assert all(len(z) == 2 for z in p["poles"])
+    byname = {p["name"]: p for p in plants}
+    assert byname["ipmc2-force"]["dc_gain"] == pytest.approx(1.40e-3, rel=0.01)
+    assert any("unstable" in c["message"] for c in byname["ipmc2-force"]["checks"])
+
+
+def test_plants_one_plant_text(capsys):
+    code, out, _ = _run(capsys, "plants", "ipmc1-force")
+    assert code == 0 and "Table 4-3" in out and "[warning]" in out
+
+
+def test_analyze_json_open_loop(capsys):
+    code, out, _ = _run(capsys, "analyze", "ipmc1-position", "--json")
+    d = json.loads(out)
+    assert code == 0
+    assert d["phase_margin_deg"] == pytest.approx(40.13, abs=0.01)
+    assert len(d["crossovers"]) == 2 and all({"hz", "phase_margin_deg", "in_band"} <= set(c) for c in d["crossovers"])
+    for k in ("closed_loop_poles", "stable", "gain_crossover_hz", "gain_margin_db", "step"):
+        assert k in d
+    assert {"overshoot_pct", "rise_time_s", "settling_time_s", "steady_state"} <= set(d["step"])
+
+
+def test_analyze_with_controller(capsys):
+    code, out, _ = _run(capsys, "analyze", "eap-position", "--num", "0.66394 0.01675268 -0.58718732",
+                        "--den", "1 0 -1", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["stable"]
+    assert d["step"]["steady_state"] == pytest.approx(1.0)
+    assert 0.17 < d["gain_crossover_hz"] < 0.18
+
+
+def test_analyze_no_crossover_gives_null(capsys):
+    code, out, _ = _run(capsys, "analyze", "ipmc3-position", "--json")
+    assert json.loads(out)["phase_margin_deg"] is None
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["analyze", "nope"], "unknown plant 'nope'"),
+    (["analyze", "ipmc1-position", "--num", "1 x", "--den", "1 -1"], "expected numbers"),
+    (["analyze", "ipmc1-position", "--num", "1 2 3", "--den", "1 -1"], "improper"),
+    (["analyze", "ipmc1-position", "--num", "1"], "go together"),
+    (["analyze", "ipmc1-position", "--num", "1", "--den", "0 1"], "leading coefficient"),
+    (["plants", "ipmc9"], "unknown plant"),
+    (["frobnicate"], "invalid choice"),
+    (["compile", "specs/does-not-exist.yaml"], "file not found"),
+])
+def test_bad_input_exit_2_no_traceback(capsys, args, fragment):
+    code, out, err = _run(capsys, *args)
+    assert code == 2
+    assert fragment in err
+    assert "Traceback" not in err
+
+
+def test_schema_is_json_schema(capsys):
+    code, out, _ = _run(capsys, "schema")
+    s = json.loads(out)
+    assert code == 0 and s["type"] == "object"
+    assert {"plant", "controller", "actuator", "requirements", "scenarios"} <= set(s["properties"])
+
+
+def test_every_spec_validates_against_the_printed_schema(capsys, root):
+    jsonschema = pytest.importorskip("jsonschema")
+    from ruamel.yaml import YAML
+    main(["schema"])
+    schema = json.loads(capsys.readouterr().out)
+    for spec in sorted((root / "specs").glob("*.yaml")):
+        doc = json.loads(json.dumps(YAML(typ="safe").load(spec.read_text())))
+        jsonschema.validate(doc, schema)
