@@ -142,33 +142,45 @@ def _fmt(x, nd=3):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
 
-def _compile_one(spec, out, controllers):
+def _compile_one(spec, out, controllers, report=True):
     from .pipeline import compile_spec
     try:
-        return compile_spec(spec, out, controllers, log=lambda s: print(f"{Path(spec).stem}: {s.strip()}", file=sys.stderr))
+        return compile_spec(spec, out, controllers, log=lambda s: print(f"{Path(spec).stem}: {s.strip()}", file=sys.stderr),
+                            report=report)
     except InputError as exc:
         return exc
 
 
 def _results(args):
     """Compile every spec, in a process pool when --jobs > 1; yields (spec, result) in spec order."""
+    from tqdm import tqdm
     controllers = None if args.no_lock else args.controllers
-    if args.jobs <= 1 or len(args.specs) == 1:
-        for spec in args.specs:
-            print(f"compiling {spec}", file=sys.stderr)
-            yield spec, _compile_one(spec, args.out, controllers)
-        return
-    from concurrent.futures import ProcessPoolExecutor
-    print(f"compiling {len(args.specs)} specs on {args.jobs} processes", file=sys.stderr)
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futs = [pool.submit(_compile_one, spec, args.out, controllers) for spec in args.specs]
-        for spec, fut in zip(args.specs, futs):
-            yield spec, fut.result()
+    bar = tqdm(total=len(args.specs), desc="compile", unit="spec", file=sys.stderr,
+               disable=len(args.specs) < 2 or not sys.stderr.isatty())
+    try:
+        if args.jobs <= 1 or len(args.specs) == 1:
+            for spec in args.specs:
+                print(f"compiling {spec}", file=sys.stderr)
+                res = _compile_one(spec, args.out, controllers, not args.no_report)
+                bar.update(1)
+                yield spec, res
+            return
+        from concurrent.futures import ProcessPoolExecutor
+        print(f"compiling {len(args.specs)} specs on {args.jobs} processes", file=sys.stderr)
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futs = [pool.submit(_compile_one, spec, args.out, controllers, not args.no_report) for spec in args.specs]
+            for spec, fut in zip(args.specs, futs):
+                res = fut.result()
+                bar.update(1)
+                yield spec, res
+    finally:
+        bar.close()
 
 
 def cmd_compile(args) -> int:
     worst = 0
     rows = []
+    certs = []
     if args.jobs < 1:
         raise InputError("--jobs must be at least 1")
     for spec, res in _results(args):
@@ -198,12 +210,45 @@ def cmd_compile(args) -> int:
                                                          f" and {args.controllers}/{Path(spec).stem}.json"))
         if not res.ok:
             worst = max(worst, 1)
+        from .report.build import binding_requirement
         rows.append({"spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
                      "family": c.get("controller", {}).get("type"), **summ,
+                     "binding": binding_requirement(c),
                      "solve_s": c["solver"]["wall_s_total"], "not_met": res.messages})
+        certs.append((spec, c))
+    for spec, err in [(r["spec"], r["error"]) for r in rows if "error" in r]:
+        certs.append((spec, err))
+    if not args.no_report and any("error" not in r for r in rows):
+        from .report.build import write_index
+        idx = write_index(Path(args.out))
+        print(f"index: {idx}", file=sys.stderr)
+    if args.junit:
+        from .report.junit import write_junit
+        write_junit(args.junit, certs)
     if args.json:
         print(json.dumps(_jsonable(rows), indent=2))
+    elif len(rows) > 1:
+        _summary_table(rows)
     return worst
+
+
+def _summary_table(rows):
+    print()
+    print(f"{'spec':34s} {'family':7s} {'verdict':11s} {'settling s':>10s} {'PM deg':>7s} {'solve s':>8s}  binding")
+    for r in rows:
+        if "error" in r:
+            print(f"{Path(r['spec']).stem:34s} {'-':7s} {'ERROR':11s}")
+            continue
+        verdict = "pass" if r["passed"] else ("infeasible" if r["expected_infeasible_ok"] else "NOT MET")
+        print(f"{Path(r['spec']).stem:34s} {str(r['family']):7s} {verdict:11s} {_fmt(r['settling_time_s_worst']):>10s} "
+              f"{_fmt(r['phase_margin_deg']):>7s} {r['solve_s']:8.2f}  {r['binding'] or '-'}")
+
+
+def cmd_report(args) -> int:
+    from .report.build import report_from_directory
+    for d in args.dirs:
+        print(f"wrote {report_from_directory(d)}")
+    return 0
 
 
 def cmd_verify(args) -> int:
@@ -246,7 +291,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--no-lock", action="store_true", help="do not write the lock certificate")
     a.add_argument("--json", action="store_true", help="print the summary as JSON")
     a.add_argument("--jobs", "-j", type=int, default=1, help="compile specs in parallel on this many processes")
+    a.add_argument("--junit", help="write JUnit XML (one test case per spec and requirement) to this file")
+    a.add_argument("--no-report", action="store_true", help="skip plots and HTML/Markdown reports")
     a.set_defaults(fn=cmd_compile)
+    a = sub.add_parser("report", help="regenerate plots and reports of compiled specs from their certificates")
+    a.add_argument("dirs", nargs="+", help="build/<spec> directories")
+    a.set_defaults(fn=cmd_report)
     a = sub.add_parser("verify", help="re-check checked-in certificates against the current specs and plants")
     a.add_argument("specs", nargs="+")
     a.add_argument("--controllers", default="controllers")

@@ -70,6 +70,40 @@ def diagnose_reachability(problem: DesignProblem) -> list:
     return out
 
 
+def attach_settling_limits(problem: DesignProblem, ver: Verification) -> dict:
+    """Add, to every step's metrics, the physical lower bound on its settling time and the design's multiple of it.
+
+    Returns a summary: the worst (largest) multiple and the LP count.
+    """
+    from .analysis.limits import settling_time_lower_bound
+    G = problem.plant_ss()
+    cache = {}
+    worst = None
+    solves = 0
+    for s in ver.scenarios:
+        for st in s.metrics["steps"]:
+            ts = st.get("settling_time_s")
+            if not isinstance(ts, (int, float)) or not math.isfinite(ts):
+                continue
+            key = (round(st["from"], 15), round(st["to"], 15))
+            mirrored = (round(-st["from"], 15), round(-st["to"], 15))
+            if math.isclose(problem.u_min, -problem.u_max) and mirrored in cache:
+                key = mirrored
+            if key not in cache:
+                cache[key] = settling_time_lower_bound(G, problem.Ts, st["from"], st["to"], problem.u_min,
+                                                       problem.u_max, problem.requirements.settling_band,
+                                                       t_upper=max(min(ts, 10.0), problem.Ts))
+                solves += cache[key]["lp_solves"]
+            lb = cache[key]["lower_bound_s"]
+            st["settling_lower_bound_s"] = lb
+            st["settling_multiple"] = (ts / lb) if lb else None
+            if st["settling_multiple"] is not None:
+                worst = st["settling_multiple"] if worst is None else max(worst, st["settling_multiple"])
+    return {"settling_multiple_worst": worst, "lp_solves": solves,
+            "definition": "design settling time / shortest settling time of any input within the voltage limits "
+                          "(LP feasibility + bisection on the plant model)"}
+
+
 def _worst_settling(ver: Verification) -> float:
     v = ver.worst("settling_time")
     return v if v is not None else math.nan
@@ -145,6 +179,60 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     return design, ver, history
 
 
+_REQ_FIELD = {"overshoot": "overshoot_max", "rise_time": "rise_time_max", "settling_time": "settling_time_max",
+              "phase_margin": "phase_margin_min", "gain_margin": "gain_margin_min",
+              "tracking_error": "tracking_error_max", "zero_steady_state_error": "zero_steady_state_error"}
+
+
+def _without(problem: DesignProblem, name: str) -> DesignProblem:
+    field = _REQ_FIELD[name]
+    off = False if field == "zero_steady_state_error" else None
+    scs = tuple(replace(sc, requirements=sc.requirements.replace(**{field: off})) for sc in problem.scenarios)
+    return replace(problem, requirements=problem.requirements.replace(**{field: off}), scenarios=scs)
+
+
+def diagnose_conflicts(problem: DesignProblem, design: Design, ver: Verification, log=lambda s: None) -> list:
+    """Which failed requirements conflict with the rest, and the best value each reaches while the others hold.
+
+    For every failed requirement R the problem is re-solved without R (warm-started from the
+    failed design) and the result is verified against the *full* spec. If everything but R then
+    holds, {R} is a smallest conflicting set on its own, and R's value in that design is the best
+    the optimiser found while the others hold (an achievable bound, not a proof of optimality).
+    """
+    fam = get_family(problem.controller.family)
+    out = []
+    failed = sorted({r.name for _, r in ver.failures() if r.name in _REQ_FIELD})
+    for name in failed:
+        relaxed = _without(problem, name)
+        try:
+            warm = design if ver.loop.stable and all(np.isfinite(s.y).all() for s in ver.scenarios) else None
+            d = fam.synthesize(relaxed, Tightening(), warm=warm, cache={})
+        except Exception as exc:  # a diagnosis must not turn a "not met" into a crash
+            out.append({"requirement": "conflict", "relaxed": name, "message": f"re-solve without {name} failed: {exc}"})
+            continue
+        v = verify(problem, d)
+        others = [f"{s}: {r.name}" for s, r in v.failures() if r.name != name]
+        vals = [r for s in v.scenarios for r in s.requirements if r.name == name] + \
+               [r for r in v.frequency_requirements if r.name == name]
+        worst = max(vals, key=lambda r: -r.slack) if vals else None
+        entry = {"requirement": "conflict", "relaxed": name, "others_hold": not others,
+                 "best_value": worst.value if worst else None, "limit": worst.limit if worst else None,
+                 "unit": worst.unit if worst else None}
+        if not others and worst is not None:
+            entry["message"] = (f"{name} conflicts with the other requirements: with all of them met, the best "
+                                f"{name} found is {worst.value:.4g} {worst.unit} against the limit {worst.limit:g}")
+        else:
+            entry["message"] = (f"without {name} the design still fails {len(others)} other requirement(s) "
+                                f"({', '.join(others[:3])}): the conflict involves more than {name}")
+        log("  diagnosis: " + entry["message"])
+        out.append(entry)
+    if not design.solver.get("success", True):
+        out.append({"requirement": "solver", "status": design.solver.get("status"),
+                    "message": f"the optimiser stopped with status {design.solver.get('status')} after "
+                               f"{design.solver.get('iterations')} iterations"})
+    return out
+
+
 def _round_entry(label, t, design, ver):
     return {"round": label, "status": design.solver.get("status"), "iterations": design.solver.get("iterations"),
             "wall_s": design.solver.get("wall_s"), "passed": ver.passed,
@@ -186,7 +274,8 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
         "plant_file": plant.path,
         "plant_sha256": plant.sha256,
         "plant_form_used": plant.form_used,
-        "passed": bool(ver is not None and ver.passed and not diagnosis),
+        "passed": bool(ver is not None and ver.passed
+                       and not any(d["requirement"] == "steady_state_reachability" for d in diagnosis)),
         "expect_infeasible": sorted(expected),
         "diagnosis": diagnosis,
         "actuator": {"min_V": problem.u_min, "max_V": problem.u_max},
@@ -232,16 +321,20 @@ def _comparison(problem, design, ver, ref_cfg, rdesign, rver) -> dict:
             "table": table}
 
 
-def _write_outputs(out: Path, cert: dict, ver: Verification | None) -> None:
+def _write_outputs(out: Path, cert: dict, ver: Verification | None, plant, report: bool = True) -> None:
+    from .report.build import write_report
+    from .report.files import plain
     with staged_directory(out) as tmp:
         if ver is not None:
             for s, sd in zip(ver.scenarios, cert["verification"]["scenarios"]):
                 write_text_atomic(tmp / sd["csv"], csv_text({"t": s.t, "r": s.r, "y": s.y, "u": s.u}))
         write_json_atomic(tmp / "controller.json", cert)
+        if report:
+            write_report(json.loads(json.dumps(plain(cert))), tmp, plant)
 
 
 def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
-                 log=lambda s: None) -> CompileResult:
+                 log=lambda s: None, report: bool = True) -> CompileResult:
     """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
 
     The lock certificate ``controllers_dir/<stem>.json`` is written only when the spec
@@ -259,6 +352,9 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     for d in diagnosis:
         log("  infeasible: " + d["message"])
     design, ver, history = design_and_verify(problem, log)
+    if not ver.passed and not diagnosis:
+        diagnosis = diagnose_conflicts(problem, design, ver, log)
+    limits = attach_settling_limits(problem, ver)
     reference = None
     if problem.compare_with is not None:
         fam = get_family(problem.controller.family)
@@ -267,6 +363,8 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
         rver = verify(problem, rdesign)
         reference = (problem.compare_with, rdesign, rver)
     cert = certificate(problem, design, ver, history, diagnosis, reference)
+    cert["verification"]["physical_limit"] = limits
+    cert["verification"]["summary"]["settling_multiple_worst"] = limits["settling_multiple_worst"]
     if controllers_dir is not None:
         cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
     for sd in cert["verification"]["scenarios"]:
@@ -274,9 +372,9 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     cert["wall_s"] = time.perf_counter() - t0
     messages = [f"{s}: {r.name} = {r.value:.4g} {r.unit}, limit {r.limit:g} ({'short' if r.kind == 'min' else 'over'} by "
                 f"{abs(r.slack):.3g} {r.unit})" for s, r in ver.failures()]
-    messages = [d["message"] for d in diagnosis] + messages
+    messages = messages + [d["message"] for d in diagnosis]
     out = Path(out_dir) / path.stem
-    _write_outputs(out, cert, ver)
+    _write_outputs(out, cert, ver, problem.plant, report)
     res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, messages, out)
     if controllers_dir is not None and res.ok:
         write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", cert)

@@ -23,7 +23,7 @@ def _compile(args):
     spec, out = args
     import os
     os.chdir(ROOT)
-    res = compile_spec(str(Path(spec).relative_to(ROOT)), out, None)
+    res = compile_spec(str(Path(spec).relative_to(ROOT)), out, None, report=False)
     return res.spec, res.passed, res.expected_infeasible_ok, res.certificate, res.messages
 
 

@@ -129,6 +129,14 @@ def resolve_plant(name: str, directory: Path | None = None) -> Path:
     return p
 
 
+def _display(path: Path) -> str:
+    """Path as shown to users and written to certificates: relative to the working directory when inside it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _c2d(num, den, Ts, method) -> ct.TransferFunction:
     return ct.sample_system(ct.tf(num, den), Ts, method=method)
 
@@ -181,7 +189,7 @@ def load_plant(path_or_name: str | Path, directory: Path | None = None) -> Plant
 
     s = str(path_or_name)
     path = Path(s) if (s.endswith((".yaml", ".yml")) or os.sep in s) else resolve_plant(s, directory)
-    spath = str(path)
+    spath = _display(path)
     data = read_yaml(path, PlantError)
     pf: PlantFile = validate_document(PlantFile, data, spath, PlantError, what="plant file")
     if path.stem != pf.name:

@@ -59,6 +59,8 @@ def _j(x):
 
 
 def _check(name, value, limit, unit, kind="max", step=None, detail="") -> RequirementResult:
+    if isinstance(value, float) and math.isnan(value):
+        value = math.inf if kind == "max" else -math.inf  # a diverged run: worse than any limit
     ok = (value <= limit) if kind == "max" else (value >= limit)
     ok = bool(ok and not math.isnan(value))
     return RequirementResult(name, float(limit), float(value), ok, unit, kind, step, detail)
@@ -218,8 +220,8 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
         if rq.tracking_error_max is not None:
             reqs.append(_check("tracking_error", metrics["tracking_error_max"], rq.tracking_error_max, unit,
                                detail="max |r - y| from the first reference event"))
-        reqs.append(RequirementResult("voltage", max(abs(problem.u_min), abs(problem.u_max)),
-                                      float(np.max(np.abs(tr.u))),
+        upk = float(np.max(np.abs(tr.u))) if np.all(np.isfinite(tr.u)) else math.inf
+        reqs.append(RequirementResult("voltage", max(abs(problem.u_min), abs(problem.u_max)), upk,
                                       bool(np.all(tr.u >= problem.u_min) and np.all(tr.u <= problem.u_max)), "V", "max",
                                       None, f"applied voltage within [{problem.u_min:g}, {problem.u_max:g}] V "
                                             "(true saturation in the loop)"))

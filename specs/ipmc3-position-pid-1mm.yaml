@@ -1,0 +1,27 @@
+# Finger 3 asked for a 1 mm step: not reachable in steady state within +/-3 V (DC gain 0.225 mm/V).
+description: >-
+  Finger 3 tip position with the requirements of Section 5.3 (line 919): overshoot < 20 %,
+  10-90 % rise < 2.5 s, 5 % settling < 7.5 s, phase margin 60 deg, zero steady-state error,
+  +/-3 V. Scenarios are the macro and micro steps of Figs. 6-1/6-2 and the ramp of Fig. 6-4.
+plant: ipmc3-position
+controller:
+  family: pid
+  form: zoh                  # eq. (6-1): Kc (Kp + Ki Ts/(z-1) + Kd (z-1)/(T (z - e^(-Ts/T))))
+  derivative_filter: 0.01 s  # T of (5-3)/(6-1)
+  anti_windup: 50            # Ka, mm/V, back-calculation as in Table 5-1
+  settling_rounds: 0
+  max_refinements: 0
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-1mm
+    duration: 20 s
+    reference: [{at: 1 s, value: 1 mm}]
+objective: fastest_settling
+expect_infeasible: [steady_state_reachability]   # the tool must say so, with the largest reachable position

@@ -1,0 +1,139 @@
+"""Markdown and standalone HTML reports of a compiled spec, and the index over all of them."""
+from __future__ import annotations
+
+import html
+import math
+from pathlib import Path
+
+__all__ = ["requirements_rows", "report_markdown", "report_html", "index_html"]
+
+
+def _f(x, nd=4):
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, float) and not math.isfinite(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{nd}g}"
+
+
+def requirements_rows(cert: dict) -> list[dict]:
+    """One row per checked requirement: where, name, limit, value, slack, unit, verdict."""
+    rows = []
+    for sc in cert["verification"]["scenarios"]:
+        for r in sc["requirements"]:
+            where = sc["name"] + (f" / step {r['step']}" if "step" in r else "")
+            rows.append({"where": where, **r})
+    for r in cert["verification"]["frequency"]["requirements"]:
+        rows.append({"where": "loop", **r})
+    return rows
+
+
+def _bound(r):
+    return ("<= " if r.get("kind", "max") == "max" else ">= ") + _f(r["limit"])
+
+
+def _comparison_rows(cert):
+    comp = cert.get("comparison")
+    if not comp:
+        return None, []
+    return comp["published"], comp["table"]
+
+
+def report_markdown(cert: dict, images: list[str]) -> str:
+    """report.md of a compiled spec."""
+    name = Path(cert["spec"]).stem
+    lines = [f"# {name}: {'PASS' if cert['passed'] else 'NOT MET'}", "",
+             f"Spec `{cert['spec']}` (sha256 `{cert['spec_sha256'][:12]}`), plant `{cert['plant']}` "
+             f"(form `{cert['plant_form_used']}`, sha256 `{cert['plant_sha256'][:12]}`), controller "
+             f"`{cert['controller']['type']}` by {cert.get('method', '')}.", ""]
+    for d in cert.get("diagnosis", []):
+        lines.append(f"- **diagnosis:** {d['message']}")
+    lines += ["", "## Requirements", "", "| where | requirement | limit | value | slack | unit | verdict |",
+              "|---|---|---|---|---|---|---|"]
+    for r in requirements_rows(cert):
+        lines.append(f"| {r['where']} | {r['name']} | {_bound(r)} | {_f(r['value'])} | {_f(r['slack'])} | "
+                     f"{r['unit']} | {'pass' if r['passed'] else 'FAIL'} |")
+    lines += ["", "## Settling against the physical limit", "",
+              "| scenario | step | settling (s) | shortest possible (s) | multiple |", "|---|---|---|---|---|"]
+    for sc in cert["verification"]["scenarios"]:
+        for st in sc["metrics"]["steps"]:
+            lines.append(f"| {sc['name']} | {_f(st['from'])} -> {_f(st['to'])} | {_f(st.get('settling_time_s'))} | "
+                         f"{_f(st.get('settling_lower_bound_s'))} | {_f(st.get('settling_multiple'), 3)} |")
+    pub, table = _comparison_rows(cert)
+    if pub:
+        lines += ["", f"## Compared with {pub['name']}", "", f"Source: {pub['source']}.", ""]
+        if pub.get("note"):
+            lines += [pub["note"], ""]
+        lines += ["| metric | this design | published | ratio |", "|---|---|---|---|"]
+        for t in table:
+            lines.append(f"| {t['metric']} ({t['unit']}) | {_f(t['design'])} | {_f(t['published'])} | {_f(t['ratio'], 3)} |")
+        lines.append("")
+        lines.append("The published controller " + ("meets every requirement." if pub["passed"] else
+                                                     "fails: " + "; ".join(pub["failures"][:6])))
+    lines += ["", "## Plots", ""] + [f"![{i}]({i})" for i in images]
+    return "\n".join(lines) + "\n"
+
+
+_CSS = ("body{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}"
+        "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 7px}"
+        "th{background:#f0f0f0}.pass{color:#176e17}.fail{color:#b00;font-weight:bold}img{max-width:100%}")
+
+
+def report_html(cert: dict, images: list[str]) -> str:
+    """Standalone report.html (images referenced beside it)."""
+    e = html.escape
+    name = Path(cert["spec"]).stem
+    ok = cert["passed"]
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(name)}</title><style>{_CSS}</style></head><body>",
+             f"<h1>{e(name)}: <span class='{'pass' if ok else 'fail'}'>{'PASS' if ok else 'NOT MET'}</span></h1>",
+             f"<p>Spec <code>{e(cert['spec'])}</code>, plant <code>{e(cert['plant'])}</code> "
+             f"(form <code>{e(cert['plant_form_used'])}</code>), controller <code>{e(cert['controller']['type'])}</code>.</p>"]
+    if cert.get("diagnosis"):
+        parts.append("<ul>" + "".join(f"<li><b>diagnosis:</b> {e(d['message'])}</li>" for d in cert["diagnosis"]) + "</ul>")
+    parts.append("<h2>Requirements</h2><table id='requirements'><tr><th>where</th><th>requirement</th><th>limit</th>"
+                 "<th>value</th><th>slack</th><th>unit</th><th>verdict</th></tr>")
+    for r in requirements_rows(cert):
+        parts.append(f"<tr><td>{e(r['where'])}</td><td>{e(r['name'])}</td><td>{e(_bound(r))}</td><td>{_f(r['value'])}</td>"
+                     f"<td>{_f(r['slack'])}</td><td>{e(r['unit'])}</td>"
+                     f"<td class='{'pass' if r['passed'] else 'fail'}'>{'pass' if r['passed'] else 'FAIL'}</td></tr>")
+    parts.append("</table>")
+    parts.append("<h2>Settling against the physical limit</h2><table id='limits'><tr><th>scenario</th><th>step</th>"
+                 "<th>settling (s)</th><th>shortest possible (s)</th><th>multiple</th></tr>")
+    for sc in cert["verification"]["scenarios"]:
+        for st in sc["metrics"]["steps"]:
+            parts.append(f"<tr><td>{e(sc['name'])}</td><td>{_f(st['from'])} &rarr; {_f(st['to'])}</td>"
+                         f"<td>{_f(st.get('settling_time_s'))}</td><td>{_f(st.get('settling_lower_bound_s'))}</td>"
+                         f"<td>{_f(st.get('settling_multiple'), 3)}</td></tr>")
+    parts.append("</table><p>Shortest possible: no input within the voltage limits settles the plant model faster "
+                 "(a linear program with bisection on the settling time).</p>")
+    pub, table = _comparison_rows(cert)
+    if pub:
+        parts.append(f"<h2>Compared with {e(pub['name'])}</h2><p>{e(pub['source'])}</p>")
+        if pub.get("note"):
+            parts.append(f"<p>{e(pub['note'])}</p>")
+        parts.append("<table id='comparison'><tr><th>metric</th><th>this design</th><th>published</th><th>ratio</th></tr>")
+        for t in table:
+            parts.append(f"<tr><td>{e(t['metric'])} ({e(t['unit'])})</td><td>{_f(t['design'])}</td>"
+                         f"<td>{_f(t['published'])}</td><td>{_f(t['ratio'], 3)}</td></tr>")
+        parts.append("</table><p>The published controller " + ("meets every requirement." if pub["passed"] else
+                     "fails: " + e("; ".join(pub["failures"][:6]))) + "</p>")
+    parts.append("<h2>Plots</h2>" + "".join(f"<p><img src='{e(i)}' alt='{e(i)}'></p>" for i in images))
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def index_html(entries: list[dict]) -> str:
+    """build/index.html: one row per compiled spec with a link to its report."""
+    e = html.escape
+    rows = []
+    for x in entries:
+        rows.append(f"<tr><td><a href='{e(x['name'])}/report.html'>{e(x['name'])}</a></td><td>{e(str(x['family']))}</td>"
+                    f"<td class='{'pass' if x['passed'] else 'fail'}'>{'PASS' if x['passed'] else 'NOT MET'}</td>"
+                    f"<td>{_f(x.get('settling'))}</td><td>{_f(x.get('overshoot'))}</td><td>{_f(x.get('pm'))}</td>"
+                    f"<td>{e(x.get('binding') or '-')}</td></tr>")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>synth: compiled specs</title><style>{_CSS}</style>"
+            "</head><body><h1>Compiled specs</h1><table><tr><th>spec</th><th>family</th><th>verdict</th>"
+            "<th>worst settling (s)</th><th>worst overshoot (%)</th><th>phase margin (deg)</th><th>binding requirement</th></tr>"
+            + "".join(rows) + "</table></body></html>\n")

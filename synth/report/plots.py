@@ -1,0 +1,168 @@
+"""Plots of a compiled spec, drawn from its certificate and CSVs (no re-solving).
+
+Non-interactive matplotlib (Agg); every axis carries its unit.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
+
+__all__ = ["write_plots"]
+
+
+def _load_csv(path: Path) -> np.ndarray:
+    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def _limits(cert, sc_name):
+    out = {}
+    for sc in cert["verification"]["scenarios"]:
+        if sc["name"] == sc_name:
+            for r in sc["requirements"]:
+                out.setdefault(r["name"], r["limit"])
+    return out
+
+
+def _step_plot(cert, out: Path, unit: str, band_pct: float):
+    scs = cert["verification"]["scenarios"]
+    fig, axes = plt.subplots(len(scs), 1, figsize=(8, 2.6 * len(scs)), squeeze=False)
+    for ax, sc in zip(axes[:, 0], scs):
+        d = _load_csv(out / sc["csv"])
+        t, r, y = d[:, 0], d[:, 1], d[:, 2]
+        ax.plot(t, r, "k--", lw=1, label="reference")
+        ax.plot(t, y, "C0", lw=1.4, label="output")
+        lim = _limits(cert, sc["name"])
+        for st in sc["metrics"]["steps"]:
+            t0, a, b = st["at_s"], st["from"], st["to"]
+            size = b - a
+            t_end = t0 + st["window_s"]
+            if "overshoot" in lim:
+                ax.hlines(a + size * (1 + lim["overshoot"] / 100), t0, t_end, colors="C3", linestyles=":",
+                          label="overshoot bound")
+            if "settling_time" in lim:
+                ts = t0 + lim["settling_time"]
+                lo, hi = sorted((b - abs(size) * band_pct / 100, b + abs(size) * band_pct / 100))
+                ax.fill_between([ts, t_end], lo, hi, color="C2", alpha=0.2, label=f"{band_pct:g} % band after t_s,max")
+                ax.axvline(ts, color="C2", lw=0.8, ls="--")
+            if "rise_time" in lim:
+                tr = t0 + lim["rise_time"]
+                ax.plot([tr], [a + 0.9 * size], marker="v" if size > 0 else "^", color="C1", ls="none",
+                        label="90 % by t_r,max")
+            ax.axvline(t0, color="0.6", lw=0.6)
+        ax.set_title(f"{sc['name']}  ({'PASS' if sc['passed'] else 'FAIL'})", fontsize=9)
+        ax.set_ylabel(f"output ({unit})")
+        ax.grid(alpha=0.3)
+        h, l = ax.get_legend_handles_labels()
+        uniq = dict(zip(l, h))
+        ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(out / "step.png", dpi=90)
+    plt.close(fig)
+
+
+def _control_plot(cert, out: Path):
+    scs = cert["verification"]["scenarios"]
+    fig, axes = plt.subplots(len(scs), 1, figsize=(8, 2.2 * len(scs)), squeeze=False)
+    umin, umax = cert["actuator"]["min_V"], cert["actuator"]["max_V"]
+    for ax, sc in zip(axes[:, 0], scs):
+        d = _load_csv(out / sc["csv"])
+        ax.plot(d[:, 0], d[:, 3], "C4", lw=1.2, label="applied voltage")
+        ax.axhline(umax, color="C3", ls="--", lw=0.8, label="saturation limits")
+        ax.axhline(umin, color="C3", ls="--", lw=0.8)
+        ax.set_ylabel("voltage (V)")
+        ax.set_title(sc["name"], fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(out / "control.png", dpi=90)
+    plt.close(fig)
+
+
+def _loop(cert, plant):
+    c = cert["controller"]
+    num = np.polymul(c["num"], plant.num)
+    den = np.polymul(c["den"], plant.den)
+    f = frequency_grid(plant.Ts, num, den, n=3000, f_min=1e-3)
+    return f, loop_response(num, den, f, plant.Ts)
+
+
+def _bode_plot(cert, plant, out: Path):
+    f, L = _loop(cert, plant)
+    fr = cert["verification"]["frequency"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    a1.semilogx(f, 20 * np.log10(np.abs(L)), "C0")
+    a1.axhline(0, color="k", lw=0.6)
+    a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "C0")
+    for ax in (a1, a2):
+        ax.axvspan(*plant.band_hz, color="C2", alpha=0.12, label="identified band")
+        ax.grid(alpha=0.3, which="both")
+    for c in fr["crossovers"]:
+        for ax in (a1, a2):
+            ax.axvline(c["hz"], color="C3" if not c["in_band"] else "C1", ls="--", lw=0.8)
+        a1.annotate(f"{c['hz']:.3g} Hz\nPM {c['phase_margin_deg']:.1f} deg", (c["hz"], 0), fontsize=7,
+                    xytext=(3, 5), textcoords="offset points")
+    for p in fr.get("phase_crossovers", []):
+        a2.annotate(f"GM {p['gain_margin_db']:.1f} dB", (p["hz"], -180), fontsize=7)
+    a1.set_ylabel("|L| (dB)")
+    a2.set_ylabel("phase of L (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    a1.legend(fontsize=7)
+    a1.set_title("loop L = C G: every gain crossover marked (red: outside the identified band)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "bode.png", dpi=90)
+    plt.close(fig)
+
+
+def _nyquist_plot(cert, plant, out: Path):
+    f, L = _loop(cert, plant)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.8, label="|L| = 1")
+    pm = None
+    for r in cert["verification"]["frequency"]["requirements"]:
+        if r["name"] == "phase_margin":
+            pm = r["limit"]
+    if pm:
+        a = np.radians(np.linspace(180 - pm, 180 + pm, 100))
+        ax.plot(np.cos(a), np.sin(a), color="C3", lw=3, alpha=0.5, label=f"within {pm:g} deg of -1")
+    m = np.abs(L) < 10
+    ax.plot(L.real[m], L.imag[m], "C0", lw=1.2, label="L(e^{j 2 pi f Ts}), |L| < 10")
+    ax.plot(L.real[m], -L.imag[m], "C0", lw=0.6, alpha=0.4)
+    ax.plot([-1], [0], "r+", ms=12)
+    ax.set_xlim(-3, 3)
+    ax.set_ylim(-3, 3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L (dimensionless)")
+    ax.set_ylabel("Im L (dimensionless)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out / "nyquist.png", dpi=90)
+    plt.close(fig)
+
+
+def write_plots(cert: dict, out: Path, plant) -> list[str]:
+    """Write step.png, control.png, bode.png and nyquist.png into ``out``; returns the file names."""
+    band = 5.0
+    for sc in cert["verification"]["scenarios"]:
+        for r in sc["requirements"]:
+            if r["name"] == "settling_time" and "band" in r.get("detail", ""):
+                try:
+                    band = float(r["detail"].split(";")[-1].strip().split(" ")[0])
+                except ValueError:
+                    pass
+    _step_plot(cert, out, plant.output_unit, band)
+    _control_plot(cert, out)
+    _bode_plot(cert, plant, out)
+    _nyquist_plot(cert, plant, out)
+    return ["step.png", "control.png", "bode.png", "nyquist.png"]

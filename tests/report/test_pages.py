@@ -1,0 +1,106 @@
+"""Reports of a compiled spec: files exist, the HTML's images exist, its table is the certificate's, JUnit parses."""
+import json
+import re
+import xml.etree.ElementTree as ET
+from html.parser import HTMLParser
+
+import pytest
+
+from synth.cli import main
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.rows, self._row, self._in_req, self._cell = [], [], None, False, None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.imgs.append(a["src"])
+        if tag == "table":
+            self._in_req = a.get("id") == "requirements"
+        if self._in_req and tag == "tr":
+            self._row = []
+        if self._in_req and tag == "td":
+            self._cell = ""
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell += data
+
+    def handle_endtag(self, tag):
+        if tag == "td" and self._cell is not None:
+            self._row.append(self._cell)
+            self._cell = None
+        if tag == "tr" and self._row:
+            self.rows.append(self._row)
+            self._row = None
+        if tag == "table":
+            self._in_req = False
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rep")
+    code = main(["compile", "tests/data/small-pid.yaml", "tests/data/impossible-pid.yaml", "--out", str(d / "build"),
+                 "--controllers", str(d / "ctl"), "--junit", str(d / "junit.xml")])
+    assert code == 1  # the impossible spec is not met
+    return d
+
+
+def test_report_files_and_images_exist(built):
+    out = built / "build" / "small-pid"
+    for f in ("step.png", "control.png", "bode.png", "nyquist.png", "report.md", "report.html"):
+        assert (out / f).is_file() and (out / f).stat().st_size > 0
+    p = _Collect()
+    p.feed((out / "report.html").read_text())
+    assert set(p.imgs) == {"step.png", "control.png", "bode.png", "nyquist.png"}
+    for i in p.imgs:
+        assert (out / i).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_requirements_table_matches_certificate(built):
+    out = built / "build" / "small-pid"
+    cert = json.loads((out / "controller.json").read_text())
+    p = _Collect()
+    p.feed((out / "report.html").read_text())
+    expected = [r for s in cert["verification"]["scenarios"] for r in s["requirements"]] + \
+        cert["verification"]["frequency"]["requirements"]
+    assert len(p.rows) == len(expected)
+    for row, r in zip(p.rows, expected):
+        assert row[1] == r["name"]
+        assert float(row[3]) == pytest.approx(r["value"], rel=1e-3, abs=1e-12)
+        assert row[6] == ("pass" if r["passed"] else "FAIL")
+
+
+def test_index_links_every_spec(built):
+    html = (built / "build" / "index.html").read_text()
+    links = re.findall(r"href='([^']+)'", html)
+    assert sorted(links) == ["impossible-pid/report.html", "small-pid/report.html"]
+    for link in links:
+        assert (built / "build" / link).is_file()
+
+
+def test_junit_parses_and_counts_failures(built):
+    root = ET.parse(built / "junit.xml").getroot()
+    assert root.tag == "testsuites"
+    suites = {s.get("name"): s for s in root.findall("testsuite")}
+    assert int(suites["tests/data/small-pid.yaml"].get("failures")) == 0
+    bad = suites["tests/data/impossible-pid.yaml"]
+    assert int(bad.get("failures")) >= 1
+    assert any(tc.find("failure") is not None and "settling_time" in tc.get("name") for tc in bad.findall("testcase"))
+    assert int(root.get("tests")) == sum(int(s.get("tests")) for s in suites.values())
+
+
+def test_report_regenerates_from_certificate(built, capsys):
+    out = built / "build" / "small-pid"
+    (out / "report.html").unlink()
+    (out / "bode.png").unlink()
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.html").is_file() and (out / "bode.png").is_file()
+
+
+def test_report_of_missing_directory_is_input_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    assert "no controller.json" in capsys.readouterr().err
