@@ -28,3 +28,6 @@ test: $(VENV)/.installed
 
 clean:
 	rm -rf build .pytest_cache
+
+bench: $(VENV)/.installed
+	$(PY) benchmarks/run.py 5

@@ -139,6 +139,8 @@ def cmd_schema(args) -> int:
 
 
 def _fmt(x, nd=3):
+    if isinstance(x, str):  # "inf" as certificates write it
+        return x
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
 

@@ -97,6 +97,7 @@ def attach_settling_limits(problem: DesignProblem, ver: Verification) -> dict:
             lb = cache[key]["lower_bound_s"]
             st["settling_lower_bound_s"] = lb
             st["settling_multiple"] = (ts / lb) if lb else None
+            st["settling_lower_bound_lp_timeouts"] = cache[key].get("lp_timeouts", 0)
             if st["settling_multiple"] is not None:
                 worst = st["settling_multiple"] if worst is None else max(worst, st["settling_multiple"])
     return {"settling_multiple_worst": worst, "lp_solves": solves,
@@ -334,8 +335,11 @@ def _write_outputs(out: Path, cert: dict, ver: Verification | None, plant, repor
 
 
 def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
-                 log=lambda s: None, report: bool = True) -> CompileResult:
+                 log=lambda s: None, report: bool = True, physical_limit: bool = True) -> CompileResult:
     """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
+
+    ``report`` writes plots and HTML/Markdown; ``physical_limit`` adds the LP bound on
+    settling to every step (neither changes the verdict).
 
     The lock certificate ``controllers_dir/<stem>.json`` is written only when the spec
     verified (or was diagnosed as its ``expect_infeasible`` says), so a failed compile
@@ -354,7 +358,8 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     design, ver, history = design_and_verify(problem, log)
     if not ver.passed and not diagnosis:
         diagnosis = diagnose_conflicts(problem, design, ver, log)
-    limits = attach_settling_limits(problem, ver)
+    limits = attach_settling_limits(problem, ver) if physical_limit else {"settling_multiple_worst": None,
+                                                                             "skipped": True}
     reference = None
     if problem.compare_with is not None:
         fam = get_family(problem.controller.family)
@@ -397,9 +402,20 @@ def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:
     return out
 
 
-def design_from_certificate(cert: dict) -> Design:
-    """Rebuild the design a certificate holds (its error-to-voltage realisation and C(z))."""
+def design_from_certificate(cert: dict, problem: DesignProblem | None = None) -> Design:
+    """Rebuild the design a certificate holds.
+
+    A linear controller comes back from its state-space realisation and C(z); a controller
+    that runs an optimisation each sample (MPC) is rebuilt by its family from the certified
+    parameters (horizon, weights, settings), which needs the ``problem``.
+    """
     c = cert["controller"]
+    if c["type"] == "mpc":
+        from .families.mpc import mpc_design
+        if problem is None:
+            raise ValueError("an MPC certificate is rebuilt against its problem")
+        return mpc_design(problem, problem.controller, int(c["horizon"]), float(c["q"]), float(c["rho"]),
+                          float(c["sigma"]))
     s = c["state_space"]
     m = len(s["B"])
     D = s["D"]
@@ -437,7 +453,7 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
     if msgs:
         return False, msgs
     diagnosis = diagnose_reachability(problem)
-    design = design_from_certificate(cert)
+    design = design_from_certificate(cert, problem)
     ver = verify(problem, design)
     expected = set(problem.expect_infeasible)
     if expected:
@@ -453,6 +469,8 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
            for r in s["requirements"]}
     for s in ver.scenarios:
         for r in s.requirements:
+            if r.advisory:
+                continue  # wall-clock timings are re-measured, not reproduced
             v0 = old.get((s.name, r.name, r.step))
             if isinstance(v0, (int, float)) and math.isfinite(r.value) and not math.isclose(v0, r.value, rel_tol=1e-6, abs_tol=1e-9):
                 msgs.append(f"{s.name}: {r.name} re-simulated as {r.value:.6g}, certificate says {v0:.6g}")

@@ -23,7 +23,7 @@ def _compile(args):
     spec, out = args
     import os
     os.chdir(ROOT)
-    res = compile_spec(str(Path(spec).relative_to(ROOT)), out, None, report=False)
+    res = compile_spec(str(Path(spec).relative_to(ROOT)), out, None, report=False, physical_limit=False)
     return res.spec, res.passed, res.expected_infeasible_ok, res.certificate, res.messages
 
 
@@ -63,6 +63,8 @@ def test_trajectories_and_margins_recomputed_independently(compiled, spec):
         assert np.max(np.abs(y - data[:, 2])) <= 1e-7 * max(1.0, np.max(np.abs(data[:, 2]))) + 1e-12
         assert data[:, 3].min() >= cert["actuator"]["min_V"] - 1e-12
         assert data[:, 3].max() <= cert["actuator"]["max_V"] + 1e-12
+    if cert.get("expect_infeasible"):
+        assert any(d.get("largest_reachable") is not None for d in cert["diagnosis"])
     c = cert["controller"]
     m = loop_margins(np.polymul(c["num"], plant.num), np.polymul(c["den"], plant.den), plant.Ts)
     assert m.crossovers and min(abs(x.phase_margin_deg) for x in m.crossovers) >= 60.0

@@ -21,7 +21,9 @@ from scipy.optimize import linprog
 
 from ..sim.closedloop import StateSpace
 
-__all__ = ["settling_time_lower_bound"]
+__all__ = ["settling_time_lower_bound", "LP_TIME_LIMIT_S"]
+
+LP_TIME_LIMIT_S = 5.0
 
 
 def settling_time_lower_bound(plant: StateSpace, Ts: float, start: float, target: float, u_min: float, u_max: float,
@@ -69,6 +71,7 @@ def settling_time_lower_bound(plant: StateSpace, Ts: float, start: float, target
     bounds = [(None, None)] * nx + [(u_min, u_max)] * N
     w = abs(target - start) * band_pct / 100
     solves = 0
+    timeouts: list = []
 
     def feasible(K: int) -> bool:
         nonlocal solves
@@ -76,13 +79,21 @@ def settling_time_lower_bound(plant: StateSpace, Ts: float, start: float, target
         A_k = A_ub[np.concatenate([rows, rows + N])]
         b_k = np.concatenate([np.full(N - K, target + w), np.full(N - K, -(target - w))])
         solves += 1
-        res = linprog(np.zeros(nx + N), A_ub=A_k, b_ub=b_k, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
+        res = linprog(np.zeros(nx + N), A_ub=A_k, b_ub=b_k, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs-ds",
+                      options={"time_limit": LP_TIME_LIMIT_S})
+        if res.status == 1:
+            # time limit: feasibility unknown. Counting it feasible can only lower the bound, so the
+            # result stays a valid lower bound.
+            timeouts.append(K)
+            return True
         return res.status == 0
 
     if not feasible(K_hi):
-        return {"lower_bound_s": None, "samples": None, "lp_solves": solves, "searched_to_s": t_upper}
+        return {"lower_bound_s": None, "samples": None, "lp_solves": solves, "searched_to_s": t_upper,
+                "lp_timeouts": len(timeouts)}
     if feasible(1):
-        return {"lower_bound_s": 0.0, "samples": 1, "lp_solves": solves, "searched_to_s": t_upper}
+        return {"lower_bound_s": 0.0, "samples": 1, "lp_solves": solves, "searched_to_s": t_upper,
+                "lp_timeouts": len(timeouts)}
     a, b = 1, K_hi
     while b - a > 1:
         mid = (a + b) // 2
@@ -91,4 +102,5 @@ def settling_time_lower_bound(plant: StateSpace, Ts: float, start: float, target
         else:
             a = mid
     # settled at sample b, outside at b - 1: STEPSPECS interpolates in between, so t_s >= (b - 1) Ts
-    return {"lower_bound_s": (b - 1) * Ts, "samples": b, "lp_solves": solves, "searched_to_s": t_upper}
+    return {"lower_bound_s": (b - 1) * Ts, "samples": b, "lp_solves": solves, "searched_to_s": t_upper,
+            "lp_timeouts": len(timeouts)}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from . import lqr, pid
+from . import lqr, mpc, pid
 
 __all__ = ["REGISTRY", "get_family"]
 
@@ -11,6 +11,8 @@ REGISTRY = {
     "pid": SimpleNamespace(name="pid", config_model=pid.PIDConfig, synthesize=pid.synthesize,
                            reference_design=pid.reference_design),
     "lqr": SimpleNamespace(name="lqr", config_model=lqr.LQRConfig, synthesize=lqr.synthesize,
+                           reference_design=lqr.reference_design),
+    "mpc": SimpleNamespace(name="mpc", config_model=mpc.MPCConfig, synthesize=mpc.synthesize,
                            reference_design=lqr.reference_design),
 }
 

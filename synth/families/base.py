@@ -65,6 +65,7 @@ class Design:
     den: np.ndarray
     solver: dict = field(default_factory=dict)
     method: str = ""
+    runner: object = None  # a nonlinear law (e.g. MPC) run sample by sample instead of ``controller``
 
 
 class ControllerFamily(Protocol):

@@ -26,7 +26,9 @@ def junit_xml(results: list) -> str:
             for r in requirements_rows(cert):
                 tc = ET.SubElement(suite, "testcase", classname=str(spec), name=f"{r['where']}: {r['name']}")
                 n += 1
-                if not r["passed"] and not expected:
+                if r.get("advisory") and not r["passed"]:
+                    ET.SubElement(tc, "skipped", message="advisory (wall-clock timing): " + r.get("detail", ""))
+                elif not r["passed"] and not expected:
                     f += 1
                     msg = f"{r['name']} = {r['value']} {r['unit']}, limit {r['limit']}"
                     ET.SubElement(tc, "failure", message=msg, type="requirement").text = r.get("detail", msg)

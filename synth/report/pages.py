@@ -30,6 +30,11 @@ def requirements_rows(cert: dict) -> list[dict]:
     return rows
 
 
+def _verdict(r):
+    v = "pass" if r["passed"] else "FAIL"
+    return v + " (advisory)" if r.get("advisory") else v
+
+
 def _bound(r):
     return ("<= " if r.get("kind", "max") == "max" else ">= ") + _f(r["limit"])
 
@@ -54,7 +59,7 @@ def report_markdown(cert: dict, images: list[str]) -> str:
               "|---|---|---|---|---|---|---|"]
     for r in requirements_rows(cert):
         lines.append(f"| {r['where']} | {r['name']} | {_bound(r)} | {_f(r['value'])} | {_f(r['slack'])} | "
-                     f"{r['unit']} | {'pass' if r['passed'] else 'FAIL'} |")
+                     f"{r['unit']} | {_verdict(r)} |")
     lines += ["", "## Settling against the physical limit", "",
               "| scenario | step | settling (s) | shortest possible (s) | multiple |", "|---|---|---|---|---|"]
     for sc in cert["verification"]["scenarios"]:
@@ -97,7 +102,7 @@ def report_html(cert: dict, images: list[str]) -> str:
     for r in requirements_rows(cert):
         parts.append(f"<tr><td>{e(r['where'])}</td><td>{e(r['name'])}</td><td>{e(_bound(r))}</td><td>{_f(r['value'])}</td>"
                      f"<td>{_f(r['slack'])}</td><td>{e(r['unit'])}</td>"
-                     f"<td class='{'pass' if r['passed'] else 'fail'}'>{'pass' if r['passed'] else 'FAIL'}</td></tr>")
+                     f"<td class='{'pass' if r['passed'] else 'fail'}'>{_verdict(r)}</td></tr>")
     parts.append("</table>")
     parts.append("<h2>Settling against the physical limit</h2><table id='limits'><tr><th>scenario</th><th>step</th>"
                  "<th>settling (s)</th><th>shortest possible (s)</th><th>multiple</th></tr>")

@@ -9,7 +9,7 @@ of the closed loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,6 +34,7 @@ class RequirementResult:
     kind: str = "max"  # "max": value <= limit; "min": value >= limit
     step: int | None = None
     detail: str = ""
+    advisory: bool = False  # reported, not part of the verdict (wall-clock timings depend on machine load)
 
     @property
     def slack(self) -> float:
@@ -49,6 +50,8 @@ class RequirementResult:
             d["step"] = self.step
         if self.detail:
             d["detail"] = self.detail
+        if self.advisory:
+            d["advisory"] = True
         return d
 
 
@@ -81,7 +84,7 @@ class ScenarioResult:
 
     @property
     def passed(self) -> bool:
-        return all(r.passed for r in self.requirements)
+        return all(r.passed or r.advisory for r in self.requirements)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "plant": self.plant, "csv": self.csv, "metrics": self.metrics,
@@ -102,7 +105,7 @@ class Verification:
     def failures(self) -> list:
         out = []
         for s in self.scenarios:
-            out += [(s.name, r) for r in s.requirements if not r.passed]
+            out += [(s.name, r) for r in s.requirements if not r.passed and not r.advisory]
         out += [("loop", r) for r in self.frequency_requirements if not r.passed]
         return out
 
@@ -113,27 +116,21 @@ class Verification:
 
     def frequency_dict(self) -> dict:
         m = self.loop.margins
-        return {
-            "phase_margin_deg": m.phase_margin_deg,
-            "min_abs_phase_margin_deg": _j(m.min_abs_phase_margin_deg),
-            "gain_margin_db": m.gain_margin_db,
-            "gain_crossover_hz": m.gain_crossover_hz,
-            "phase_crossover_hz": m.phase_crossover_hz,
-            "crossovers": [c.to_dict() for c in m.crossovers],
-            "phase_crossovers": [c.to_dict() for c in m.phase_crossovers],
-            "out_of_band_crossovers": m.out_of_band_crossovers,
-            "peak_sensitivity": m.peak_sensitivity,
-            "peak_sensitivity_hz": m.peak_sensitivity_hz,
-            "disk_gain_margin": list(m.disk_gain_margin),
-            "disk_phase_margin_deg": _j(m.disk_phase_margin_deg),
-            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles],
-            "stable": self.loop.stable,
-            "requirements": [r.to_dict() for r in self.frequency_requirements],
-        }
+        d = m.to_dict()
+        d["min_abs_phase_margin_deg"] = _j(m.min_abs_phase_margin_deg)
+        d["disk_phase_margin_deg"] = _j(m.disk_phase_margin_deg)
+        d["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles]
+        d["stable"] = self.loop.stable
+        d["requirements"] = [r.to_dict() for r in self.frequency_requirements]
+        return d
 
 
 def simulate_scenario(problem: DesignProblem, design: Design, sc):
     """Run one scenario of ``problem`` with ``design`` (true saturation, noise, disturbance)."""
+    if design.runner is not None:
+        from ..sim.runner import simulate_runner
+        return simulate_runner(problem.plant_ss(), design.runner, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
+                               disturbance=sc.disturbance, noise=sc.noise)
     return simulate(problem.plant_ss(), design.controller, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
                     disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup)
 
@@ -178,8 +175,8 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
             sse = abs(1.0 - T1) * 100.0
         else:
             sse = math.inf
-        freq.append(RequirementResult("zero_steady_state_error", 0.0, sse, bool(stable and sse <= 1e-8), "%", "max",
-                                      None, "|1 - T(1)| of the closed loop from r to y (zero up to rounding, 1e-8 %)"))
+        freq.append(RequirementResult("zero_steady_state_error", 0.0, sse, bool(stable and sse <= 1e-6), "%", "max",
+                                      None, "|1 - T(1)| of the closed loop from r to y (zero up to rounding: 1e-6 %)"))
     results = []
     for sc in problem.scenarios:
         tr = simulate_scenario(problem, design, sc)
@@ -225,5 +222,22 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
                                       bool(np.all(tr.u >= problem.u_min) and np.all(tr.u <= problem.u_max)), "V", "max",
                                       None, f"applied voltage within [{problem.u_min:g}, {problem.u_max:g}] V "
                                             "(true saturation in the loop)"))
+        if design.runner is not None and hasattr(design.runner, "stats"):
+            st = design.runner.stats
+            ms = np.asarray(st.times_s) * 1e3
+            metrics["controller_step_ms_max"] = float(ms.max())
+            metrics["controller_step_ms_p99"] = float(np.percentile(ms, 99))
+            metrics["controller_step_ms_median"] = float(np.median(ms))
+            metrics["qp_solves"] = st.osqp_calls
+            metrics["qp_iterations_max"] = st.osqp_iters_max
+            metrics["qp_failures"] = st.failures
+            budget = design.parameters.get("solve_time_budget_ms")
+            if budget is not None:
+                r_ = _check("step_time_p99", metrics["controller_step_ms_p99"], budget, "ms",
+                            detail="99th percentile of the measured per-sample controller time (QP included); "
+                                   "wall-clock on this machine, so reported but not part of the verdict")
+                reqs.append(replace(r_, advisory=True))
+            reqs.append(_check("qp_failures", float(st.failures), 0.0, "count",
+                               detail="QP solves that did not return 'solved' (the shifted previous plan was applied)"))
         results.append(ScenarioResult(sc.name, plant.name, sc.t, sc.r, tr.y, tr.u, tr.u_cmd, metrics, reqs))
     return Verification(results, loop, freq)

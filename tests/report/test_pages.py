@@ -71,7 +71,7 @@ def test_requirements_table_matches_certificate(built):
     for row, r in zip(p.rows, expected):
         assert row[1] == r["name"]
         assert float(row[3]) == pytest.approx(r["value"], rel=1e-3, abs=1e-12)
-        assert row[6] == ("pass" if r["passed"] else "FAIL")
+        assert row[6].split()[0] == ("pass" if r["passed"] else "FAIL")
 
 
 def test_index_links_every_spec(built):

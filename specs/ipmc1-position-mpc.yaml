@@ -1,0 +1,39 @@
+# IPMC finger 1 position loop: linear MPC with hard +/-3 V limits, OSQP every sample.
+description: >-
+  Finger 1 tip position with the requirements of Section 5.3 (line 919): overshoot < 20 %,
+  10-90 % rise < 2.5 s, 5 % settling < 7.5 s, phase margin 60 deg, zero steady-state error,
+  +/-3 V. Scenarios are the macro and micro steps of Figs. 6-1/6-2 and the ramp of Fig. 6-4.
+plant: ipmc1-position
+controller:
+  family: mpc
+  horizon: [25, 50]          # samples (0.1 s, 0.2 s); searched
+  weights: {q: 1, rho: [1e-4, 1e-2], sigma: [0.01, 1]}   # output error; input deviation and move, searched
+  grid: 2                    # values per searched weight
+  solve_time_budget_ms: 1.0  # p99 of the per-sample controller time must stay under this (Ts = 4 ms)
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-plus-0.6mm
+    duration: 20 s
+    reference: [{at: 1 s, value: 0.6 mm}]
+  - name: step-minus-0.3mm
+    duration: 20 s
+    reference: [{at: 1 s, value: -0.3 mm}]
+  - name: step-plus-100um
+    duration: 20 s
+    reference: [{at: 1 s, value: 100 um}]
+  - name: step-minus-50um
+    duration: 20 s
+    reference: [{at: 1 s, value: -50 um}]
+  - name: ramp-3.33um-per-s
+    duration: 40 s
+    reference: [{at: 1 s, value: 100 um, ramp: 30 s}]   # 0 -> 100 um in 30 s (Fig. 6-4)
+    requirements:
+      tracking_error_max: 10 um   # ours: below the laser sensor's 10 um noise std
+objective: fastest_settling

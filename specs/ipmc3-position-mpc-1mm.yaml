@@ -1,0 +1,26 @@
+# Finger 3 asked for a 1 mm step under MPC: not reachable in steady state within +/-3 V (DC gain 0.225 mm/V).
+description: >-
+  Finger 3 tip position with the requirements of Section 5.3 (line 919): overshoot < 20 %,
+  10-90 % rise < 2.5 s, 5 % settling < 7.5 s, phase margin 60 deg, zero steady-state error,
+  +/-3 V. Scenarios are the macro and micro steps of Figs. 6-1/6-2 and the ramp of Fig. 6-4.
+plant: ipmc3-position
+controller:
+  family: mpc
+  horizon: [25, 50]          # samples (0.1 s, 0.2 s); searched
+  weights: {q: 1, rho: [1e-4, 1e-2], sigma: [0.01, 1]}   # output error; input deviation and move, searched
+  grid: 2                    # values per searched weight
+  solve_time_budget_ms: 1.0  # p99 of the per-sample controller time must stay under this (Ts = 4 ms)
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-1mm
+    duration: 20 s
+    reference: [{at: 1 s, value: 1 mm}]
+objective: fastest_settling
+expect_infeasible: [steady_state_reachability]   # diagnosed with the largest reachable position; u stays within +/-3 V
