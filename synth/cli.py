@@ -253,6 +253,26 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_robust(args) -> int:
+    from .robust import robustness_report
+    try:
+        kind, _, amt = args.perturb.partition(":")
+        amount = float(amt.rstrip("%")) / 100 if amt else 0.0
+    except ValueError:
+        raise InputError(f"--perturb: expected KIND[:PERCENT], e.g. gain:10, found {args.perturb!r}") from None
+    rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed)
+    if args.json:
+        print(json.dumps(_jsonable(rep), indent=2))
+    else:
+        w = rep["worst_member"]
+        print(f"{rep['spec']} on {rep['samples']} members of {kind} perturbations ({amount:.0%}, seed {rep['seed']}): "
+              f"{rep['passed']} meet every requirement ({rep['fraction']:.1%}; {rep['confidence']:.0%} lower bound "
+              f"{rep['fraction_lower_bound']:.1%})")
+        print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
+              + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
+    return 0 if rep["passed"] == rep["samples"] else 1
+
+
 def cmd_verify(args) -> int:
     from .pipeline import verify_locked
     worst = 0
@@ -303,6 +323,14 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("specs", nargs="+")
     a.add_argument("--controllers", default="controllers")
     a.set_defaults(fn=cmd_verify)
+    a = sub.add_parser("robust", help="Monte-Carlo verification of a committed controller over plant perturbations")
+    a.add_argument("spec")
+    a.add_argument("--perturb", default="gain:10", help="gain:PCT, pole_radius:PCT or interval (default gain:10)")
+    a.add_argument("--samples", type=int, default=200)
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--controllers", default="controllers")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(fn=cmd_robust)
     a = sub.add_parser("schema", help="print the JSON Schema of spec files (or plant files)")
     a.add_argument("--plant", action="store_true")
     a.set_defaults(fn=cmd_schema)
