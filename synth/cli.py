@@ -63,7 +63,7 @@ def cmd_plants(args) -> int:
                 "sources": p.source, "notes": list(p.notes), "sha256": p.sha256,
                 "checks": [f.to_dict() for f in p.checks],
             })
-        print(json.dumps(_jsonable(out if not args.name else out[0] if False else out), indent=2))
+        print(json.dumps(_jsonable(out), indent=2))
         return 0
     for p in plants:
         print(f"{p.name:24s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "

@@ -116,7 +116,6 @@ def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0
         a[n - len(denL):] += denL
         b = np.zeros(n)
         b[n - len(numL):] += numL
-        a = a
         rmax = float(np.max(np.abs(poles))) if poles.size else 0.0
         tau = -Ts / math.log(rmax) if 0 < rmax < 1 else Ts
         dur = float(min(max(20.0, 12 * tau), 2000.0))
