@@ -110,7 +110,7 @@ def _worst_settling(ver: Verification) -> float:
     return v if v is not None else math.nan
 
 
-def _tighten(t: Tightening, ver: Verification, problem: DesignProblem) -> Tightening:
+def _tighten(t: Tightening, ver: Verification) -> Tightening:
     kw = {}
     for _, r in ver.failures():
         excess = abs(r.value - r.limit) / max(abs(r.limit), 1e-12) if math.isfinite(r.value) else 0.2
@@ -150,7 +150,7 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     for _ in range(getattr(cfg, "max_refinements", 3)):
         if ver.passed:
             break
-        t = _tighten(t, ver, problem)
+        t = _tighten(t, ver)
         log(f"  refine {t.round}: " + "; ".join(f"{r.name} {r.value:.4g} vs {r.limit:g}" for _, r in ver.failures()[:4]))
         d2 = fam.synthesize(problem, t, warm=design, cache=cache)
         v2 = verify(problem, d2)

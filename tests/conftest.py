@@ -1,7 +1,6 @@
 """Shared fixtures: tests run from the repository root so the plant library resolves."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest

@@ -3,7 +3,6 @@
 This is the CI guard of the lock files in controllers/: a change to the code, a spec or a
 plant that breaks a checked-in controller fails here.
 """
-import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 

@@ -10,6 +10,9 @@ PID, LQR or MPC, is measured against (the certificate's "settling multiple").
 The LP (states as variables, dynamics as sparse equalities) goes to HiGHS through
 scipy.optimize.linprog: the same LP through cvxpy took 1.1 s per solve against 0.4 s
 here (N = 1500 samples, ipmc1-position), and the bisection solves it about ten times.
+HiGHS's dual simplex occasionally stalls on these LPs, so each solve has a time limit; a
+solve that hits it is counted feasible, which can only lower the bound (it stays a valid
+lower bound, just weaker), and the count is returned as ``lp_timeouts``.
 """
 from __future__ import annotations
 

@@ -232,7 +232,6 @@ class LoopNLP:
     def bounds(self, tightening, settle_target: float | None = None):
         """Constraint bounds for a tightening (and an optional settling-time target, s)."""
         tg = tightening
-        Ts = self.problem.Ts
         lb, ub = [], []
         for r in self.rows:
             if r.kind == "step":

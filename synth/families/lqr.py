@@ -35,7 +35,7 @@ from scipy.signal import place_poles
 
 from ..errors import SpecError
 from ..problem import DesignProblem
-from ..sim.closedloop import StateSpace, tf_to_ss
+from ..sim.closedloop import StateSpace
 from ..spec.validate import StrictModel
 from .base import Design, Tightening
 

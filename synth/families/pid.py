@@ -255,7 +255,7 @@ def _starts(problem, cfg, par, tau, K, Ka_fixed):
             k = scale_to_phase_margin(problem, num, den, pm + 5.0)
             if k is None:
                 continue
-            k = min(k, 1.0) if k >= 1.0 else k
+            k = min(k, 1.0)  # scale down to the margin, never up: the NLP does the pushing
             Kp, Ki = Kp * k, Ki * k
         x0 = [Kp, Ki, 0.0] + ([0.5 * (par.lb[3] + par.ub[3])] if Ka_fixed is None else [])
         x0 = list(np.clip(x0, par.lb, par.ub))

@@ -15,7 +15,7 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from ..errors import Location, PlantError
+from ..errors import PlantError
 from ..spec.validate import validate_document
 from ..spec.yamlio import position_of, read_yaml
 from .schema import PlantFile

@@ -4,7 +4,6 @@ Non-interactive matplotlib (Agg); every axis carries its unit.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib

@@ -6,7 +6,6 @@ plant is known (:mod:`synth.spec.load`).
 """
 from __future__ import annotations
 
-import math
 from typing import Annotated, Literal, Union
 
 from pydantic import Field, field_validator, model_validator

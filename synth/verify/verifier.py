@@ -120,7 +120,9 @@ class Verification:
         d["min_abs_phase_margin_deg"] = _j(m.min_abs_phase_margin_deg)
         d["disk_phase_margin_deg"] = _j(m.disk_phase_margin_deg)
         d["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles]
-        d["stable"] = self.loop.stable
+        # one definition of stability: the full closed-loop realisation (see closed_loop_stable)
+        d["stable"] = next((r.passed for r in self.frequency_requirements if r.name == "closed_loop_stable"),
+                           self.loop.stable)
         d["requirements"] = [r.to_dict() for r in self.frequency_requirements]
         return d
 

@@ -4,7 +4,6 @@ import math
 import numpy as np
 import pytest
 
-from synth.analysis.margins import loop_response
 from synth.families.pid import pid_realization, pid_tf
 from synth.sim.closedloop import simulate, StateSpace
 
