@@ -4,6 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 SYNTH  := $(VENV)/bin/synth
 SPECS  := $(wildcard specs/*.yaml)
+SEQS   := $(wildcard sequences/*.yaml)
 
 .PHONY: compile test verify bench clean
 
@@ -18,6 +19,9 @@ ifeq ($(strip $(SPECS)),)
 	@echo "no specs in specs/ to compile"
 else
 	$(SYNTH) compile $(SPECS) --out build --jobs 2
+endif
+ifneq ($(strip $(SEQS)),)
+	$(SYNTH) sequence $(SEQS) --out build
 endif
 
 verify: $(VENV)/.installed

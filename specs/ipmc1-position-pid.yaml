@@ -36,3 +36,7 @@ scenarios:
     requirements:
       tracking_error_max: 10 um   # ours: below the laser sensor's 10 um noise std
 objective: fastest_settling
+uncertainty:                 # robustness report of this design (not requirements): verified after synthesis
+  - {perturb: gain, amount: 20 %, samples: 100, seed: 0}          # hydration changes the gain
+  - {perturb: pole_radius, amount: 0.5 %, samples: 50, seed: 0}  # and the time constants
+  - {perturb: rounding, digits: 4, samples: 100, seed: 0}        # models the printed 4 digits cannot tell apart

@@ -144,35 +144,58 @@ def _fmt(x, nd=3):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
 
-def _compile_one(spec, out, controllers, report=True):
-    from .pipeline import compile_spec
+def _solve_task(task):
+    """Worker side of a batch compile: solve one loaded problem (no files read or written)."""
+    from .pipeline import solve_problem
+    stem, problem, physical_limit = task
     try:
-        return compile_spec(spec, out, controllers, log=lambda s: print(f"{Path(spec).stem}: {s.strip()}", file=sys.stderr),
-                            report=report)
-    except InputError as exc:
+        return solve_problem(problem, log=lambda s: print(f"{stem}: {s.strip()}", file=sys.stderr),
+                             physical_limit=physical_limit)
+    except InputError as exc:  # located input errors travel back as values, not as a crashed batch
         return exc
 
 
 def _results(args):
-    """Compile every spec, in a process pool when --jobs > 1; yields (spec, result) in spec order."""
+    """Compile every spec; yields (spec, CompileResult or InputError) in spec order.
+
+    Specs are read and checked here (bad input is reported at once, with its location);
+    the solves run on the executor (this process, ``--jobs`` local processes or the Dask
+    cluster of ``--dask``); outputs and lock files are written here, so a remote worker
+    needs neither the repository nor write access to it.
+    """
     from tqdm import tqdm
+    from .executor import open_executor
+    from .pipeline import write_compiled
+    from .spec.load import load_problem
     controllers = None if args.no_lock else args.controllers
+    loaded = []
+    for spec in args.specs:
+        try:
+            loaded.append((spec, load_problem(spec)))
+        except InputError as exc:
+            loaded.append((spec, exc))
+    good = [(spec, pr) for spec, pr in loaded if not isinstance(pr, InputError)]
     bar = tqdm(total=len(args.specs), desc="compile", unit="spec", file=sys.stderr,
                disable=len(args.specs) < 2 or not sys.stderr.isatty())
+    jobs = args.jobs if len(good) > 1 else 1
     try:
-        if args.jobs <= 1 or len(args.specs) == 1:
-            for spec in args.specs:
-                print(f"compiling {spec}", file=sys.stderr)
-                res = _compile_one(spec, args.out, controllers, not args.no_report)
-                bar.update(1)
-                yield spec, res
-            return
-        from concurrent.futures import ProcessPoolExecutor
-        print(f"compiling {len(args.specs)} specs on {args.jobs} processes", file=sys.stderr)
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            futs = [pool.submit(_compile_one, spec, args.out, controllers, not args.no_report) for spec in args.specs]
-            for spec, fut in zip(args.specs, futs):
-                res = fut.result()
+        with open_executor(jobs, _dask_address(args)) as ex:
+            if len(good) > 1 or ex.kind == "dask":
+                print(f"compiling {len(good)} spec(s) on {ex.describe()}", file=sys.stderr)
+            outcomes = iter(ex.map(_solve_task, [(Path(spec).stem, pr, not args.no_physical_limit) for spec, pr in good]))
+            for spec, pr in loaded:
+                if isinstance(pr, InputError):
+                    bar.update(1)
+                    yield spec, pr
+                    continue
+                if ex.kind == "serial":
+                    print(f"compiling {spec}", file=sys.stderr)
+                outcome = next(outcomes)
+                try:
+                    res = outcome if isinstance(outcome, InputError) else \
+                        write_compiled(spec, pr, outcome, args.out, controllers, not args.no_report)
+                except InputError as exc:
+                    res = exc
                 bar.update(1)
                 yield spec, res
     finally:
@@ -183,8 +206,7 @@ def cmd_compile(args) -> int:
     worst = 0
     rows = []
     certs = []
-    if args.jobs < 1:
-        raise InputError("--jobs must be at least 1")
+    _resolve_jobs(args)
     for spec, res in _results(args):
         if isinstance(res, InputError):
             print(f"error: {res}", file=sys.stderr)
@@ -253,24 +275,77 @@ def cmd_report(args) -> int:
     return 0
 
 
+def _resolve_jobs(args) -> None:
+    if args.jobs is None:
+        from .executor import project_config
+        j = project_config().get("jobs", 1)
+        if not isinstance(j, int) or isinstance(j, bool):
+            raise InputError("pyproject.toml [tool.synth] jobs must be an integer")
+        args.jobs = j
+    if args.jobs < 1:
+        raise InputError("--jobs must be at least 1")
+
+
 def cmd_robust(args) -> int:
-    from .robust import robustness_report
-    try:
-        kind, _, amt = args.perturb.partition(":")
-        amount = float(amt.rstrip("%")) / 100 if amt else 0.0
-    except ValueError:
-        raise InputError(f"--perturb: expected KIND[:PERCENT], e.g. gain:10, found {args.perturb!r}") from None
-    rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed)
+    _resolve_jobs(args)
+    from .executor import open_executor
+    from .robust import parse_perturbation, robustness_report
+    kind, amount, digits = parse_perturbation(args.perturb)
+    with open_executor(args.jobs, _dask_address(args)) as ex:
+        rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed, digits=digits,
+                                executor=ex)
     if args.json:
         print(json.dumps(_jsonable(rep), indent=2))
     else:
         w = rep["worst_member"]
-        print(f"{rep['spec']} on {rep['samples']} members of {kind} perturbations ({amount:.0%}, seed {rep['seed']}): "
+        print(f"{rep['spec']} on {rep['samples']} members of {rep['name']} (seed {rep['seed']}, {ex.describe()}): "
               f"{rep['passed']} meet every requirement ({rep['fraction']:.1%}; {rep['confidence']:.0%} lower bound "
               f"{rep['fraction_lower_bound']:.1%})")
         print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
               + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
     return 0 if rep["passed"] == rep["samples"] else 1
+
+
+def _dask_address(args):
+    """--dask, else the [tool.synth] dask key of ./pyproject.toml, else None."""
+    if getattr(args, "dask", None):
+        return args.dask
+    from .executor import project_config
+    addr = project_config().get("dask")
+    if addr is not None and not isinstance(addr, str):
+        raise InputError("pyproject.toml [tool.synth] dask must be a string such as 'tcp://host:8786'")
+    return addr
+
+
+def cmd_sequence(args) -> int:
+    from .gripper import run_sequence
+    worst = 0
+    rows = []
+    for f in args.files:
+        try:
+            res = run_sequence(f, args.out, args.controllers, log=lambda s: print(s, file=sys.stderr))
+        except InputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            worst = 2
+            continue
+        print(f"{f}: {'PASS' if res.passed else 'FAIL'}  ({len(res.certificate['fingers'])} fingers, "
+              f"{res.certificate['duration_s']:g} s)")
+        for fr in res.certificate["fingers"]:
+            m = fr["metrics"]
+            jumps = max((s["voltage_jump_V"] for s in m["switches"]), default=0.0)
+            print(f"  {fr['name']}: contact at {_fmt(m['contact_time_s'])} s, touch settling "
+                  f"{_fmt(m.get('touch', {}).get('settling_time_s'))} s, grasp settling "
+                  f"{_fmt(m['grasp']['settling_time_s'])} s, release settling {_fmt(m['release']['settling_time_s'])} s,"
+                  f" largest switch jump {jumps:.3g} V, |u| <= {max(abs(m['u_max_V']), abs(m['u_min_V'])):.3g} V")
+        for m in res.messages:
+            print(f"  not met: {m}")
+        print(f"  wrote {res.out_dir}/sequence.json")
+        rows.append(res.certificate)
+        if not res.passed:
+            worst = max(worst, 1)
+    if args.json:
+        print(json.dumps(_jsonable(rows), indent=2))
+    return worst
 
 
 def cmd_verify(args) -> int:
@@ -312,9 +387,14 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--controllers", default="controllers", help="directory of the lock certificates")
     a.add_argument("--no-lock", action="store_true", help="do not write the lock certificate")
     a.add_argument("--json", action="store_true", help="print the summary as JSON")
-    a.add_argument("--jobs", "-j", type=int, default=1, help="compile specs in parallel on this many processes")
+    a.add_argument("--jobs", "-j", type=int, default=None,
+                   help="compile specs in parallel on this many local processes (default: [tool.synth] jobs, else 1)")
+    a.add_argument("--dask", metavar="ADDRESS", help="run the solves on the Dask scheduler at ADDRESS "
+                   "(default: [tool.synth] dask in ./pyproject.toml)")
     a.add_argument("--junit", help="write JUnit XML (one test case per spec and requirement) to this file")
     a.add_argument("--no-report", action="store_true", help="skip plots and HTML/Markdown reports")
+    a.add_argument("--no-physical-limit", action="store_true",
+                   help="skip the LP lower bound on settling time (reported only; never part of the verdict)")
     a.set_defaults(fn=cmd_compile)
     a = sub.add_parser("report", help="regenerate plots and reports of compiled specs from their certificates")
     a.add_argument("dirs", nargs="+", help="build/<spec> directories")
@@ -325,12 +405,21 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(fn=cmd_verify)
     a = sub.add_parser("robust", help="Monte-Carlo verification of a committed controller over plant perturbations")
     a.add_argument("spec")
-    a.add_argument("--perturb", default="gain:10", help="gain:PCT, pole_radius:PCT or interval (default gain:10)")
+    a.add_argument("--perturb", default="gain:10",
+                   help="gain:PCT, pole_radius:PCT, rounding:DIGITS or interval (default gain:10)")
     a.add_argument("--samples", type=int, default=200)
     a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--jobs", "-j", type=int, default=None, help="verify member chunks on this many local processes")
+    a.add_argument("--dask", metavar="ADDRESS", help="verify member chunks on the Dask scheduler at ADDRESS")
     a.add_argument("--controllers", default="controllers")
     a.add_argument("--json", action="store_true")
     a.set_defaults(fn=cmd_robust)
+    a = sub.add_parser("sequence", help="run and verify a gripper sequence of committed finger controllers")
+    a.add_argument("files", nargs="+")
+    a.add_argument("--out", default="build")
+    a.add_argument("--controllers", default="controllers")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(fn=cmd_sequence)
     a = sub.add_parser("schema", help="print the JSON Schema of spec files (or plant files)")
     a.add_argument("--plant", action="store_true")
     a.set_defaults(fn=cmd_schema)

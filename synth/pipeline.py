@@ -24,7 +24,7 @@ from .sim.closedloop import StateSpace
 from .spec.load import load_problem
 from .verify.verifier import Verification, verify
 
-__all__ = ["CompileResult", "compile_spec", "diagnose_reachability", "design_and_verify", "verify_locked",
+__all__ = ["CompileResult", "SolveOutcome", "compile_spec", "solve_problem", "write_compiled", "verify_uncertainty", "diagnose_reachability", "design_and_verify", "verify_locked",
            "design_from_certificate", "certificate"]
 
 
@@ -45,28 +45,31 @@ class CompileResult:
 
 
 def diagnose_reachability(problem: DesignProblem) -> list:
-    """Reference levels that no admissible voltage can hold in steady state.
+    """Reference levels that no admissible voltage can hold in steady state, on any named plant.
 
     For a stable plant with DC gain K, a constant output y needs u = y / K; it is
-    reachable iff u_min <= y / K <= u_max. Returns one diagnosis per unreachable level.
+    reachable iff u_min <= y / K <= u_max. Returns one diagnosis per unreachable level and plant.
     """
-    K = problem.plant.dc_gain
-    unit = problem.plant.output_unit
-    lo, hi = sorted((K * problem.u_min, K * problem.u_max))
     out = []
-    for sc in problem.scenarios:
-        for ev in sc.events:
-            if not (lo - 1e-12 <= ev.value <= hi + 1e-12):
-                need = ev.value / K if K != 0 else math.inf
-                reach = hi if ev.value > 0 else lo
-                out.append({
-                    "requirement": "steady_state_reachability", "scenario": sc.name,
-                    "reference": ev.value, "unit": unit, "voltage_needed_V": need,
-                    "largest_reachable": reach,
-                    "message": (f"scenario {sc.name!r}: holding {ev.value:g} {unit} needs {need:.4g} V in steady state "
-                                f"(DC gain {K:.4g} {unit}/V), outside the actuator limits [{problem.u_min:g}, "
-                                f"{problem.u_max:g}] V; the largest reachable value is {reach:.4g} {unit}"),
-                })
+    named = problem.plants or (problem.plant,)
+    for plant in named:
+        K = plant.dc_gain
+        unit = plant.output_unit
+        lo, hi = sorted((K * problem.u_min, K * problem.u_max))
+        on = f" on {plant.name}" if len(named) > 1 else ""
+        for sc in problem.scenarios:
+            for ev in sc.events:
+                if not (lo - 1e-12 <= ev.value <= hi + 1e-12):
+                    need = ev.value / K if K != 0 else math.inf
+                    reach = hi if ev.value > 0 else lo
+                    out.append({
+                        "requirement": "steady_state_reachability", "scenario": sc.name, "plant": plant.name,
+                        "reference": ev.value, "unit": unit, "voltage_needed_V": need,
+                        "largest_reachable": reach,
+                        "message": (f"scenario {sc.name!r}{on}: holding {ev.value:g} {unit} needs {need:.4g} V in steady "
+                                    f"state (DC gain {K:.4g} {unit}/V), outside the actuator limits [{problem.u_min:g}, "
+                                    f"{problem.u_max:g}] V; the largest reachable value is {reach:.4g} {unit}"),
+                    })
     return out
 
 
@@ -76,17 +79,19 @@ def attach_settling_limits(problem: DesignProblem, ver: Verification) -> dict:
     Returns a summary: the worst (largest) multiple and the LP count.
     """
     from .analysis.limits import settling_time_lower_bound
-    G = problem.plant_ss()
+    plants = {p.name: p for p in problem.members}
     cache = {}
     worst = None
     solves = 0
     for s in ver.scenarios:
+        plant = plants.get(s.plant, problem.plant)
+        G = problem.with_plant(plant).plant_ss()
         for st in s.metrics["steps"]:
             ts = st.get("settling_time_s")
             if not isinstance(ts, (int, float)) or not math.isfinite(ts):
                 continue
-            key = (round(st["from"], 15), round(st["to"], 15))
-            mirrored = (round(-st["from"], 15), round(-st["to"], 15))
+            key = (plant.name, round(st["from"], 15), round(st["to"], 15))
+            mirrored = (plant.name, round(-st["from"], 15), round(-st["to"], 15))
             if math.isclose(problem.u_min, -problem.u_max) and mirrored in cache:
                 key = mirrored
             if key not in cache:
@@ -147,7 +152,9 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     design = fam.synthesize(problem, t, cache=cache)
     ver = verify(problem, design)
     history.append(_round_entry("initial", t, design, ver))
-    for _ in range(getattr(cfg, "max_refinements", 3)):
+    # an exact search already verified every candidate it tried: tightening a surrogate has nothing to act on
+    exact = design.method == "search"
+    for _ in range(0 if exact else getattr(cfg, "max_refinements", 3)):
         if ver.passed:
             break
         t = _tighten(t, ver)
@@ -161,7 +168,7 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
         # push the settling-time bound down: accept a target when the exact check confirms it,
         # otherwise move the target halfway back towards the last verified value
         lo = 0.0
-        for k in range(getattr(cfg, "settling_rounds", 0)):
+        for k in range(0 if exact else getattr(cfg, "settling_rounds", 0)):
             ts = _worst_settling(ver)
             if not math.isfinite(ts):
                 break
@@ -241,11 +248,18 @@ def _round_entry(label, t, design, ver):
             "tightening": {k: v for k, v in t.__dict__.items() if k != "round"}}
 
 
+def _worst_phase_margin(ver: Verification):
+    """Smallest |PM| over every crossover of every member plant (the nominal loop's when there is one plant)."""
+    loops = [v.loop for _, v in ver.members] or [ver.loop]
+    vals = [lp.margins.min_abs_phase_margin_deg for lp in loops if lp.margins.crossovers]
+    return min(vals) if vals else None
+
+
 def _summary(ver: Verification) -> dict:
     return {"passed": ver.passed,
             "settling_time_s_worst": ver.worst("settling_time"), "overshoot_pct_worst": ver.worst("overshoot"),
             "rise_time_s_worst": ver.worst("rise_time"),
-            "phase_margin_deg": ver.loop.margins.min_abs_phase_margin_deg if ver.loop.margins.crossovers else None,
+            "phase_margin_deg": _worst_phase_margin(ver),
             "gain_crossover_hz": ver.loop.margins.gain_crossover_hz,
             "u_peak_V": max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)}
 
@@ -277,6 +291,7 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
         "plant_form_used": plant.form_used,
         "passed": bool(ver is not None and ver.passed
                        and not any(d["requirement"] == "steady_state_reachability" for d in diagnosis)),
+        "plants": _plant_table(problem),
         "expect_infeasible": sorted(expected),
         "diagnosis": diagnosis,
         "actuator": {"min_V": problem.u_min, "max_V": problem.u_max},
@@ -298,6 +313,35 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
         ref_cfg, rdesign, rver = reference
         cert["comparison"] = _comparison(problem, design, ver, ref_cfg, rdesign, rver)
     return cert
+
+
+def _plant_table(problem: DesignProblem) -> list:
+    """Every plant the design was verified on, with its discrete model (members of sampled sets included)."""
+    rows = []
+    named = problem.plants or (problem.plant,)
+    for i, p in enumerate(named):
+        rows.append({"name": p.name, "role": "nominal" if i == 0 else "named", "file": p.path, "sha256": p.sha256,
+                     "form_used": p.form_used, "num": [float(v) for v in p.num], "den": [float(v) for v in p.den]})
+    for p in problem.design_members:
+        rows.append({"name": p.name, "role": "design_sample", "num": [float(v) for v in p.num],
+                     "den": [float(v) for v in p.den]})
+    return rows
+
+
+def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, log=lambda s: None) -> list:
+    """Monte-Carlo report of every uncertainty set of ``problem`` for ``design``."""
+    from .verify.montecarlo import uncertainty_report, verify_members
+    if not problem.uncertainty:
+        return []
+    part = {"controller": _controller_dict(problem, design), "method": design.method}
+    out = []
+    for us in problem.uncertainty:
+        members = verify_members(problem, part, us.members, executor)
+        rep = uncertainty_report(us.label, us.of, us.config, members)
+        log(f"  uncertainty {us.label}: {rep['passed_members']}/{rep['samples']} members pass "
+            f"(lower bound {rep['fraction_lower_bound']:.3f} at {rep['confidence']:g})")
+        out.append(rep)
+    return out
 
 
 def _comparison(problem, design, ver, ref_cfg, rdesign, rver) -> dict:
@@ -322,36 +366,33 @@ def _comparison(problem, design, ver, ref_cfg, rdesign, rver) -> dict:
             "table": table}
 
 
-def _write_outputs(out: Path, cert: dict, ver: Verification | None, plant, report: bool = True) -> None:
+def _write_outputs(out: Path, cert: dict, trajectories: list, plant, report: bool = True) -> None:
     from .report.build import write_report
     from .report.files import plain
     with staged_directory(out) as tmp:
-        if ver is not None:
-            for s, sd in zip(ver.scenarios, cert["verification"]["scenarios"]):
-                write_text_atomic(tmp / sd["csv"], csv_text({"t": s.t, "r": s.r, "y": s.y, "u": s.u}))
+        for tr, sd in zip(trajectories, cert["verification"]["scenarios"]):
+            write_text_atomic(tmp / sd["csv"], csv_text(tr))
         write_json_atomic(tmp / "controller.json", cert)
         if report:
             write_report(json.loads(json.dumps(plain(cert))), tmp, plant)
 
 
-def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
-                 log=lambda s: None, report: bool = True, physical_limit: bool = True) -> CompileResult:
-    """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
+@dataclass
+class SolveOutcome:
+    """What solving one problem produces, before anything is written: certificate, trajectories, messages."""
 
-    ``report`` writes plots and HTML/Markdown; ``physical_limit`` adds the LP bound on
-    settling to every step (neither changes the verdict).
+    certificate: dict
+    trajectories: list
+    messages: list
 
-    The lock certificate ``controllers_dir/<stem>.json`` is written only when the spec
-    verified (or was diagnosed as its ``expect_infeasible`` says), so a failed compile
-    never replaces the last good controller.
 
-    Returns
-    -------
-    CompileResult
+def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bool = True,
+                  executor=None) -> SolveOutcome:
+    """Design, verify, diagnose and certify one problem; pure (reads and writes no files).
+
+    This is the unit of work a batch compile ships to a process pool or a Dask worker.
     """
-    path = Path(path)
     t0 = time.perf_counter()
-    problem = load_problem(path)
     diagnosis = diagnose_reachability(problem)
     for d in diagnosis:
         log("  infeasible: " + d["message"])
@@ -368,22 +409,60 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
         rver = verify(problem, rdesign)
         reference = (problem.compare_with, rdesign, rver)
     cert = certificate(problem, design, ver, history, diagnosis, reference)
+    unc = verify_uncertainty(problem, design, executor, log)
+    if unc:
+        cert["verification"]["uncertainty"] = unc
+        cert["passed"] = bool(cert["passed"] and all(u["passed"] for u in unc))
     cert["verification"]["physical_limit"] = limits
     cert["verification"]["summary"]["settling_multiple_worst"] = limits["settling_multiple_worst"]
-    if controllers_dir is not None:
-        cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
     for sd in cert["verification"]["scenarios"]:
         sd["csv"] = f"{sd['name']}.csv"
     cert["wall_s"] = time.perf_counter() - t0
     messages = [f"{s}: {r.name} = {r.value:.4g} {r.unit}, limit {r.limit:g} ({'short' if r.kind == 'min' else 'over'} by "
                 f"{abs(r.slack):.3g} {r.unit})" for s, r in ver.failures()]
     messages = messages + [d["message"] for d in diagnosis]
+    messages += [f"uncertainty {u['name']}: pass-fraction lower bound {u['fraction_lower_bound']:.4g} below "
+                 f"{u['requirement']['limit']:g} ({u['passed_members']}/{u['samples']} members pass)"
+                 for u in unc if not u["passed"]]
+    trajectories = [{"t": s.t, "r": s.r, "y": s.y, "u": s.u} for s in ver.scenarios]
+    return SolveOutcome(cert, trajectories, messages)
+
+
+def write_compiled(path: str | Path, problem: DesignProblem, outcome: SolveOutcome, out_dir: str | Path = "build",
+                   controllers_dir: str | Path | None = "controllers", report: bool = True) -> CompileResult:
+    """Write a solved problem's outputs: ``out_dir/<stem>/`` (staged, atomic) and, when it verified, the lock."""
+    path = Path(path)
+    cert = outcome.certificate
+    if controllers_dir is not None:
+        cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
     out = Path(out_dir) / path.stem
-    _write_outputs(out, cert, ver, problem.plant, report)
-    res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, messages, out)
+    _write_outputs(out, cert, outcome.trajectories, problem.plant, report)
+    res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, outcome.messages, out)
     if controllers_dir is not None and res.ok:
         write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", cert)
     return res
+
+
+def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
+                 log=lambda s: None, report: bool = True, physical_limit: bool = True,
+                 executor=None) -> CompileResult:
+    """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
+
+    ``report`` writes plots and HTML/Markdown; ``physical_limit`` adds the LP bound on
+    settling to every step (neither changes the verdict). ``executor`` (see
+    :mod:`synth.executor`) runs the Monte-Carlo verification of uncertainty sets.
+
+    The lock certificate ``controllers_dir/<stem>.json`` is written only when the spec
+    verified (or was diagnosed as its ``expect_infeasible`` says), so a failed compile
+    never replaces the last good controller.
+
+    Returns
+    -------
+    CompileResult
+    """
+    problem = load_problem(path)
+    outcome = solve_problem(problem, log, physical_limit, executor)
+    return write_compiled(path, problem, outcome, out_dir, controllers_dir, report)
 
 
 def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:
@@ -448,8 +527,11 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
     if cert.get("spec_sha256") != problem.spec_sha256:
         msgs.append(f"spec {spec_path} changed since {lock} was written (sha256 {problem.spec_sha256[:12]} != "
                     f"{str(cert.get('spec_sha256'))[:12]}): recompile")
-    if cert.get("plant_sha256") != problem.plant.sha256:
-        msgs.append(f"plant {problem.plant.name} ({problem.plant.path}) changed since {lock} was written: recompile")
+    locked = {p.get("name"): p.get("sha256") for p in cert.get("plants", [])}
+    locked.setdefault(cert.get("plant"), cert.get("plant_sha256"))
+    for p in problem.plants or (problem.plant,):
+        if locked.get(p.name) != p.sha256:
+            msgs.append(f"plant {p.name} ({p.path}) changed since {lock} was written (or was not part of it): recompile")
     if msgs:
         return False, msgs
     diagnosis = diagnose_reachability(problem)
@@ -474,6 +556,19 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
             v0 = old.get((s.name, r.name, r.step))
             if isinstance(v0, (int, float)) and math.isfinite(r.value) and not math.isclose(v0, r.value, rel_tol=1e-6, abs_tol=1e-9):
                 msgs.append(f"{s.name}: {r.name} re-simulated as {r.value:.6g}, certificate says {v0:.6g}")
+    if problem.uncertainty:
+        old_u = {u["name"]: u for u in cert["verification"].get("uncertainty", [])}
+        for rep in verify_uncertainty(problem, design):
+            u0 = old_u.get(rep["name"])
+            if u0 is None:
+                msgs.append(f"uncertainty set {rep['name']} is not in the certificate: recompile")
+                continue
+            if u0["passed_members"] != rep["passed_members"] or u0["samples"] != rep["samples"]:
+                msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
+                            f"certificate says {u0['passed_members']}/{u0['samples']}")
+            if not rep["passed"]:
+                msgs.append(f"uncertainty {rep['name']}: pass-fraction lower bound {rep['fraction_lower_bound']:.4g} "
+                            f"below {rep['requirement']['limit']:g}")
     return (not msgs), msgs
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from .plant.model import Plant
 from .sim.closedloop import StateSpace, tf_to_ss
 
-__all__ = ["ResolvedRequirements", "ScenarioData", "DesignProblem"]
+__all__ = ["ResolvedRequirements", "ScenarioData", "DesignProblem", "UncertaintySample"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,16 @@ class ScenarioData:
 
 
 @dataclass(frozen=True)
+class UncertaintySample:
+    """A sampled uncertainty set: its spec entry, the perturbed plant's name, and the members drawn."""
+
+    label: str
+    config: object
+    of: str
+    members: tuple
+
+
+@dataclass(frozen=True)
 class DesignProblem:
     """Everything a family needs to design, and the verifier needs to check, one loop."""
 
@@ -67,10 +77,27 @@ class DesignProblem:
     controller: object
     compare_with: object
     expect_infeasible: tuple
+    plants: tuple = ()          # every plant the spec names, nominal first (empty: the nominal alone)
+    design_members: tuple = ()  # sampled members of uncertainty sets that join synthesis
+    uncertainty: tuple = ()     # UncertaintySample per uncertainty set, verified after synthesis
 
     @property
     def Ts(self) -> float:
         return self.plant.Ts
+
+    @property
+    def members(self) -> tuple:
+        """Every plant the design must meet the requirements on: named plants, then design members."""
+        named = self.plants or (self.plant,)
+        return tuple(named) + tuple(self.design_members)
+
+    @property
+    def multi_plant(self) -> bool:
+        return len(self.members) > 1
+
+    def with_plant(self, plant: Plant) -> "DesignProblem":
+        """The same problem on one plant alone (no other members, no uncertainty sets)."""
+        return replace(self, plant=plant, plants=(plant,), design_members=(), uncertainty=())
 
     def plant_ss(self) -> StateSpace:
         return tf_to_ss(self.plant.num, self.plant.den)

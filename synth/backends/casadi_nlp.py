@@ -145,10 +145,40 @@ class LoopNLP:
     def __init__(self, problem: DesignProblem, par: LoopParametrisation, phase_margin: bool = True):
         t_build = time.perf_counter()
         self.problem, self.par = problem, par
+        Ts = problem.Ts
+        th = cs.SX.sym("theta", par.n)
+        stride = max(1, int(round(CONSTRAINT_STRIDE_S / Ts)))
+        ths = cs.MX.sym("theta_scaled", par.n)
+        thv = ths * cs.DM(par.scale)
+        gs, rows = [], []
+        J = 0
+        # worst case over every member: each plant gets its own rollouts and margin rows, so a
+        # feasible point meets the (smoothed) requirements on all of them at once
+        for j, member in enumerate(problem.members):
+            Jm = self._member_rows(problem.with_plant(member), par, th, thv, stride, gs, rows, f"{j}",
+                                   phase_margin)
+            J = J + Jm
+        self.rows = rows
+        gall = cs.vertcat(*gs) if gs else cs.MX.zeros(0)
+        nlp = {"x": ths, "f": J, "g": gall}
+        opts = {
+            "expand": True, "print_time": False, "show_eval_warnings": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory",
+                      "max_iter": 100, "max_cpu_time": 15.0, "tol": 1e-6,
+                      "acceptable_tol": 1e-4, "acceptable_iter": 5, "mu_strategy": "adaptive"},
+        }
+        self.solver = cs.nlpsol("synth_loop", "ipopt", nlp, opts)
+        self.n_constraints = int(sum(r.n for r in rows))
+        self.build_s = time.perf_counter() - t_build
+        self._built_once = False
+
+    @staticmethod
+    def _member_rows(problem: DesignProblem, par, th, thv, stride, gs, rows, tag, phase_margin):
+        """Rollouts and margin rows of one plant; appends to ``gs``/``rows`` and returns its objective."""
+        J = 0
         G = problem.plant_ss()
         Ts = problem.Ts
         lo_u, hi_u = problem.u_min, problem.u_max
-        th = cs.SX.sym("theta", par.n)
         Ac, Bc, Cc, Dc, Baw = par.realization(th)
         m = Ac.shape[0]
         x = cs.SX.sym("x", G.n)
@@ -165,15 +195,10 @@ class LoopNLP:
         xcn = cs.mtimes(Ac, xc) + Bc * e + Baw * (u - uc)
         xn = cs.mtimes(cs.DM(G.A), x) + cs.DM(G.B) * u if G.n else x
         s = cs.vertcat(x, xc)
-        F = cs.Function("loop_step", [s, cs.vertcat(rk, dk), th], [cs.vertcat(xn, xcn), y, u])
-        stride = max(1, int(round(CONSTRAINT_STRIDE_S / Ts)))
-        ths = cs.MX.sym("theta_scaled", par.n)
-        thv = ths * cs.DM(par.scale)
-        gs, rows = [], []
-        J = 0
+        F = cs.Function(f"loop_step_{tag}", [s, cs.vertcat(rk, dk), th], [cs.vertcat(xn, xcn), y, u])
         for i, (sc, k0, k1) in enumerate(_nlp_scenarios(problem)):
             N = k1 - k0
-            FA = F.mapaccum(f"rollout_{i}", N)
+            FA = F.mapaccum(f"rollout_{tag}_{i}", N)
             inp = np.vstack([sc.r[k0:k1], sc.disturbance[k0:k1]])
             _, Y, U = FA(cs.DM.zeros(G.n + m), cs.DM(inp), thv)
             rq = sc.requirements
@@ -209,25 +234,13 @@ class LoopNLP:
             z = np.exp(2j * np.pi * f * Ts)
             Gz = np.polyval(problem.plant.num, z) / np.polyval(problem.plant.den, z)
             cre, cim = par.frequency_response(th, z)
-            cr, ci = cs.Function("C_of_z", [th], [cre, cim])(thv)
+            cr, ci = cs.Function(f"C_of_z_{tag}", [th], [cre, cim])(thv)
             Lr = cr * cs.DM(Gz.real) - ci * cs.DM(Gz.imag)
             Li = cr * cs.DM(Gz.imag) + ci * cs.DM(Gz.real)
             L2 = Lr ** 2 + Li ** 2
             gs.append((1 + Lr) ** 2 + Li ** 2 + PM_GAMMA * (L2 - 1) ** 2)
             rows.append(_Rows("pm", len(f), None, req))
-        self.rows = rows
-        gall = cs.vertcat(*gs) if gs else cs.MX.zeros(0)
-        nlp = {"x": ths, "f": J, "g": gall}
-        opts = {
-            "expand": True, "print_time": False, "show_eval_warnings": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory",
-                      "max_iter": 100, "max_cpu_time": 15.0, "tol": 1e-6,
-                      "acceptable_tol": 1e-4, "acceptable_iter": 5, "mu_strategy": "adaptive"},
-        }
-        self.solver = cs.nlpsol("synth_loop", "ipopt", nlp, opts)
-        self.n_constraints = int(sum(r.n for r in rows))
-        self.build_s = time.perf_counter() - t_build
-        self._built_once = False
+        return J
 
     def bounds(self, tightening, settle_target: float | None = None):
         """Constraint bounds for a tightening (and an optional settling-time target, s)."""

@@ -207,6 +207,7 @@ def _fixed_or_range(v):
 def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *, warm: Design | None = None,
                cache: dict | None = None) -> Design:
     """Choose the LQR weights for ``problem`` by a search whose every candidate is verified exactly."""
+    from ..backends.exact_search import exact_merit
     from ..verify.verifier import verify
     cfg: LQRConfig = problem.controller
     _plant_matrices(problem)
@@ -231,17 +232,7 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
         except (np.linalg.LinAlgError, ValueError, ArithmeticError):
             evals.append((math.inf, v.copy(), False))
             return 1e9
-        viol = 0.0
-        for _, r in ver.failures():
-            if math.isfinite(r.value) and r.limit != 0:
-                viol += abs(r.slack) / abs(r.limit)
-            else:
-                viol += 10.0
-        ts = ver.worst("settling_time")
-        ts = ts if (ts is not None and math.isfinite(ts)) else 1e3
-        obj = ts if problem.objective in ("fastest_settling", "itae", "iae", "ise") else \
-            max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)
-        m = obj + 100.0 * viol
+        m = exact_merit(problem, ver)
         evals.append((m, v.copy(), ver.passed))
         return m
 

@@ -78,7 +78,8 @@ class PIDConfig(StrictModel):
     derivative: bool = True
     anti_windup: float | TunedKa = 0.0
     gains: GainBounds = GainBounds()
-    method: Literal["nlp", "classical"] = "nlp"
+    method: Literal["nlp", "search", "classical"] = "nlp"
+    search_evaluations: int = Field(default=300, ge=0, le=5000)
     starts: int = Field(default=3, ge=1, le=10)
     max_refinements: int = Field(default=3, ge=0, le=10)
     settling_rounds: int = Field(default=2, ge=0, le=20)
@@ -152,13 +153,17 @@ def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method) -> Design:
 
 
 def _min_pm_ok(problem, num, den, pm_req) -> bool:
-    numL = np.polymul(num, problem.plant.num)
-    denL = np.polymul(den, problem.plant.den)
-    p = closed_loop_poles(numL, denL)
-    if p.size and np.max(np.abs(p)) >= 1:
-        return False
-    m = loop_margins(numL, denL, problem.Ts, problem.plant.band_hz, f_min=1e-4)
-    return m.min_abs_phase_margin_deg >= pm_req
+    """Stable with every crossover at least ``pm_req`` deg from -1, on every member plant."""
+    for plant in problem.members:
+        numL = np.polymul(num, plant.num)
+        denL = np.polymul(den, plant.den)
+        p = closed_loop_poles(numL, denL)
+        if p.size and np.max(np.abs(p)) >= 1:
+            return False
+        m = loop_margins(numL, denL, problem.Ts, plant.band_hz, f_min=1e-4)
+        if m.min_abs_phase_margin_deg < pm_req:
+            return False
+    return True
 
 
 def scale_to_phase_margin(problem: DesignProblem, num, den, pm_req: float) -> float | None:
@@ -292,6 +297,10 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
     cfg: PIDConfig = problem.controller
     Ka_fixed = None if isinstance(cfg.anti_windup, TunedKa) else float(cfg.anti_windup)
     cache = {} if cache is None else cache
+    if cfg.method == "search":
+        if "pid-search" not in cache:
+            cache["pid-search"] = _synthesize_search(problem, cfg, Ka_fixed)
+        return cache["pid-search"]
     classical = cfg.method == "classical"
     if "pid" not in cache:
         par, tau, K = _parametrisation(problem, cfg, Ka_fixed)
@@ -321,6 +330,46 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
         solver["wall_s"] += time.perf_counter() - t0
     return _design(problem, Kc, Kp, Ki, Kd, Ka, cfg.form, cfg.derivative_filter, solver,
                    "classical (tune, then scale Kc to the phase margin)" if classical else "nlp")
+
+
+def _synthesize_search(problem: DesignProblem, cfg: PIDConfig, Ka_fixed: float | None) -> Design:
+    """``method: search``: Nelder-Mead on the exact worst-case merit (see :mod:`synth.backends.exact_search`).
+
+    Coordinates: log10 of Kp and Ki relative to their scales (sign of the plant's DC gain),
+    Kd relative to its scale, and Ka when it is tuned. Starts are the SIMC starts, already
+    scaled to the phase margin on every member plant.
+    """
+    from ..backends.exact_search import exact_merit, exact_search
+    from ..verify.verifier import verify
+    par, tau, K = _parametrisation(problem, cfg, Ka_fixed)
+    sgn = 1.0 if K >= 0 else -1.0
+    sp, si, sd = par.scale[:3]
+    kd_lim = max(abs(par.lb[2]), abs(par.ub[2])) / sd if cfg.derivative else 0.0
+    lo = [-4.0, -4.0, -kd_lim] + ([par.lb[3]] if Ka_fixed is None else [])
+    hi = [math.log10(20), math.log10(200), kd_lim] + ([par.ub[3]] if Ka_fixed is None else [])
+
+    def gains(x):
+        Kp, Ki, Kd = sgn * sp * 10 ** x[0], sgn * si * 10 ** x[1], sd * x[2]
+        return Kp, Ki, Kd, (float(x[3]) if Ka_fixed is None else Ka_fixed)
+
+    def evaluate(x):
+        Kp, Ki, Kd, Ka = gains(x)
+        d = _design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, cfg.derivative_filter, {}, "search")
+        v = verify(problem, d)
+        return exact_merit(problem, v), v.passed
+
+    starts = []
+    for x0 in _starts(problem, cfg, par, tau, K, Ka_fixed):
+        starts.append([math.log10(max(abs(x0[0]) / sp, 1e-4)), math.log10(max(abs(x0[1]) / si, 1e-4)), 0.0]
+                      + ([x0[3]] if Ka_fixed is None else []))
+    step = [0.15, 0.15, max(0.05 * kd_lim, 1e-3)] + ([0.1 * (hi[3] - lo[3])] if Ka_fixed is None else [])
+    res = exact_search(evaluate, starts, lo, hi, cfg.search_evaluations, step=step)
+    Kp, Ki, Kd, Ka = gains(res.x)
+    solver = {"backend": "exact-verification search (SIMC starts, Nelder-Mead)", "status": "done",
+              "success": res.verified, "iterations": res.evaluations, "wall_s": res.wall_s,
+              "objective": res.merit, "evaluations": res.evaluations,
+              "feasible_evaluations": res.feasible_evaluations, "members": len(problem.members)}
+    return _design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, cfg.derivative_filter, solver, "search")
 
 
 def reference_design(problem: DesignProblem, ref) -> Design:

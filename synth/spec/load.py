@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import PlantError, SpecError
 from ..plant.model import load_plant
-from ..problem import DesignProblem, ResolvedRequirements, ScenarioData
+from ..problem import DesignProblem, ResolvedRequirements, ScenarioData, UncertaintySample
 from ..sim.reference import ReferenceEvent as SimEvent
 from ..sim.reference import reference_signal, step_windows
 from ..units import UnitError, parse_quantity
@@ -40,9 +40,8 @@ def load_spec(path: str | Path) -> tuple[Spec, object]:
     return spec, data
 
 
-def _plant_for(spec: Spec, data, spath: str):
-    name = spec.plant
-    loc = position_of(data, ("plant",), spath)
+def _plant_for(name: str, data, spath: str, key: tuple = ("plant",)):
+    loc = position_of(data, key, spath)
     if "/" in name or "\\" in name or name.endswith((".yaml", ".yml")):
         p = Path(name)
         root = Path.cwd().resolve()
@@ -77,15 +76,24 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     properness of the plant, sample counts.
     """
     spath = str(path)
-    plant = _plant_for(spec, data, spath)
+    named = []
+    if spec.plant is not None:
+        named.append((spec.plant, ("plant",)))
+    for i, nm in enumerate(spec.plants or []):
+        if nm != spec.plant:
+            named.append((nm, ("plants", i)))
+    plants = []
+    for nm, key in named:
+        pl = _plant_for(nm, data, spath, key)
+        _check_designable(pl, data, key, spath)
+        plants.append(pl)
+    plant = plants[0]
     unit = plant.output_unit
-    if unit == "unknown":
-        raise SpecError(f"plant {plant.name!r} has no stated output unit, so the spec's values cannot be checked; "
-                        "the tool does not design against it", position_of(data, ("plant",), spath))
-    unstable = [f for f in plant.checks if f.check == f"stability[{plant.form_used}]" and f.severity == "error"]
-    if unstable:
-        raise SpecError(f"plant {plant.name!r} is unstable ({unstable[0].message}); its published data is suspect "
-                        "and the tool does not design against it", position_of(data, ("plant",), spath))
+    for pl, (_, key) in zip(plants[1:], named[1:]):
+        if pl.output_unit != unit or not math.isclose(pl.Ts, plant.Ts):
+            raise SpecError(f"plant {pl.name!r} ({pl.output_unit}, Ts {pl.Ts:g} s) does not match the nominal plant "
+                            f"{plant.name!r} ({unit}, Ts {plant.Ts:g} s): one controller needs one output unit and "
+                            "one sample time", position_of(data, key, spath))
     req = spec.requirements
     te = None
     if req.tracking_error_max is not None:
@@ -137,13 +145,52 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         scenarios.append(ScenarioData(name=sc.name, t=t, r=r, disturbance=d, noise=noise, noise_std=std,
                                       noise_seed=sc.noise_seed, windows=tuple(wins), requirements=rq,
                                       events=tuple(evs)))
+    uncertainty, design_members = _uncertainty(spec, data, spath, plants)
     raw = Path(path).read_bytes()
     return DesignProblem(
         spec_path=spath, spec_sha256=hashlib.sha256(raw).hexdigest(), spec=spec, plant=plant,
         u_min=spec.actuator.min, u_max=spec.actuator.max, requirements=glob, scenarios=tuple(scenarios),
         objective=spec.objective, controller=spec.controller, compare_with=spec.compare_with,
         expect_infeasible=tuple(spec.expect_infeasible),
+        plants=tuple(plants), design_members=tuple(design_members), uncertainty=tuple(uncertainty),
     )
+
+
+def _check_designable(plant, data, key, spath) -> None:
+    if plant.output_unit == "unknown":
+        raise SpecError(f"plant {plant.name!r} has no stated output unit, so the spec's values cannot be checked; "
+                        "the tool does not design against it", position_of(data, key, spath))
+    unstable = [f for f in plant.checks if f.check == f"stability[{plant.form_used}]" and f.severity == "error"]
+    if unstable:
+        raise SpecError(f"plant {plant.name!r} is unstable ({unstable[0].message}); its published data is suspect "
+                        "and the tool does not design against it", position_of(data, key, spath))
+
+
+def _uncertainty(spec: Spec, data, spath: str, plants: list):
+    """Draw every uncertainty set's members; the first ``design_samples`` of each join synthesis."""
+    from ..plant.uncertainty import perturbed_plants
+    sets, design = [], []
+    by_name = {p.name: p for p in plants}
+    for i, u in enumerate(spec.uncertainty):
+        key = ("uncertainty", i)
+        if u.of is None:
+            base = plants[0]
+        elif u.of in by_name:
+            base = by_name[u.of]
+        else:
+            base = _plant_for(u.of, data, spath, key + ("of",))
+            if base.output_unit != plants[0].output_unit or not math.isclose(base.Ts, plants[0].Ts):
+                raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} ({base.output_unit}, Ts {base.Ts:g} s)"
+                                f" does not match the nominal plant ({plants[0].output_unit}, Ts {plants[0].Ts:g} s)",
+                                position_of(data, key + ("of",), spath))
+        if u.perturb == "interval" and base.interval is None:
+            raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} has no interval form; name one that "
+                            "does with of: (e.g. ipmc-interval)", position_of(data, key + ("perturb",), spath))
+        members = perturbed_plants(base, u.perturb, u.samples, u.seed,
+                                   amount=None if u.amount is None else u.amount / 100.0, digits=u.digits)
+        sets.append(UncertaintySample(u.label, u, base.name, tuple(members)))
+        design.extend(members[:u.design_samples])
+    return sets, design
 
 
 def load_problem(path: str | Path) -> DesignProblem:

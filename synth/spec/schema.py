@@ -14,7 +14,7 @@ from .types import Decibels, Degrees, OutputQuantity, Percent, Seconds, Volts
 from .validate import StrictModel
 
 __all__ = ["Spec", "Actuator", "Requirements", "Scenario", "ReferenceEvent", "ReferenceController",
-           "family_union"]
+           "UncertaintySet", "family_union"]
 
 
 MAX_DURATION_S = 600.0
@@ -166,6 +166,61 @@ class ReferenceController(StrictModel):
         return self
 
 
+class UncertaintySet(StrictModel):
+    """A sampled set of plants around a model: Monte-Carlo verification, optionally part of synthesis.
+
+    ``perturb``: ``gain`` (DC gain times a factor uniform in 1 +/- ``amount``), ``pole_radius``
+    (every pole's radius times such a factor, DC gain kept), ``rounding`` (every published
+    coefficient uniform within half a unit of its ``digits``-th significant digit: the set of
+    models the printed numbers cannot tell apart), ``interval`` (members of the plant's
+    coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
+    (default: the spec's nominal plant). The first ``design_samples`` members join the named
+    plants in synthesis; all ``samples`` members are verified and reported with the fraction
+    passing and its one-sided Clopper-Pearson lower bound at ``confidence``. With
+    ``min_pass_fraction`` that lower bound becomes a requirement.
+    """
+
+    name: str | None = Field(default=None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=80)
+    perturb: Literal["gain", "pole_radius", "rounding", "interval"]
+    amount: Percent | None = None
+    digits: int | None = Field(default=None, ge=1, le=12)
+    of: str | None = None
+    samples: int = Field(default=200, ge=1, le=100_000)
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    design_samples: int = Field(default=0, ge=0, le=50)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+    min_pass_fraction: Percent | None = None
+
+    @model_validator(mode="after")
+    def _parameters(self):
+        if self.perturb in ("gain", "pole_radius"):
+            if self.amount is None or not 0 < self.amount < 100:
+                raise ValueError(f"perturb: {self.perturb} needs amount between 0 and 100 %")
+        elif self.amount is not None:
+            raise ValueError(f"perturb: {self.perturb} takes no amount")
+        if self.perturb == "rounding" and self.digits is None:
+            raise ValueError("perturb: rounding needs digits (significant digits of the published coefficients)")
+        if self.perturb != "rounding" and self.digits is not None:
+            raise ValueError(f"perturb: {self.perturb} takes no digits")
+        if self.design_samples > self.samples:
+            raise ValueError("design_samples cannot exceed samples")
+        if self.min_pass_fraction is not None and not 0 < self.min_pass_fraction <= 100:
+            raise ValueError("min_pass_fraction must be in (0, 100] %")
+        return self
+
+    @property
+    def label(self) -> str:
+        if self.name:
+            return self.name
+        if self.perturb in ("gain", "pole_radius"):
+            what = f"{self.perturb}+-{self.amount:g}pct"
+        elif self.perturb == "rounding":
+            what = f"rounding-{self.digits}digits"
+        else:
+            what = "interval"
+        return f"{self.of + '-' if self.of else ''}{what}"
+
+
 Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort"]
 
 
@@ -179,10 +234,18 @@ def family_union():
 
 
 class Spec(StrictModel):
-    """A spec: what a loop must do, and the controller family that should do it."""
+    """A spec: what a loop must do, and the controller family that should do it.
+
+    ``plant`` is the nominal model (the one a model-based controller carries inside:
+    LQR observer, MPC prediction). ``plants`` lists every model the one controller must
+    meet the requirements on (synthesis takes the worst case over them; verification
+    reports each); the nominal plant defaults to the first of them and is always included.
+    """
 
     description: str | None = None
-    plant: str
+    plant: str | None = None
+    plants: list[str] | None = Field(default=None, min_length=1, max_length=20)
+    uncertainty: list[UncertaintySet] = Field(default_factory=list, max_length=10)
     controller: family_union()  # type: ignore[valid-type]
     actuator: Actuator
     requirements: Requirements
@@ -190,6 +253,17 @@ class Spec(StrictModel):
     objective: Objective = "fastest_settling"
     compare_with: ReferenceController | None = None
     expect_infeasible: list[str] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _plants(self):
+        if self.plant is None and not self.plants:
+            raise ValueError("name the plant (plant: NAME) or the plants the controller must work on (plants: [...])")
+        if self.plants and len(set(self.plants)) != len(self.plants):
+            raise ValueError("plants must not repeat a name")
+        labels = [u.label for u in self.uncertainty]
+        if len(set(labels)) != len(labels):
+            raise ValueError("uncertainty sets need distinct names (give each a name:)")
+        return self
 
     @model_validator(mode="after")
     def _limits(self):

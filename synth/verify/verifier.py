@@ -19,7 +19,7 @@ from ..families.base import Design
 from ..problem import DesignProblem
 from ..sim.closedloop import closed_loop_matrices, simulate
 
-__all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario"]
+__all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario", "requirement_check"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class RequirementResult:
     step: int | None = None
     detail: str = ""
     advisory: bool = False  # reported, not part of the verdict (wall-clock timings depend on machine load)
+    plant: str | None = None  # the member plant a loop requirement was checked on (multi-plant specs)
 
     @property
     def slack(self) -> float:
@@ -52,6 +53,8 @@ class RequirementResult:
             d["detail"] = self.detail
         if self.advisory:
             d["advisory"] = True
+        if self.plant is not None:
+            d["plant"] = self.plant
         return d
 
 
@@ -62,11 +65,15 @@ def _j(x):
 
 
 def _check(name, value, limit, unit, kind="max", step=None, detail="") -> RequirementResult:
+    """One requirement's verdict; a NaN value (a diverged run) fails as worse than any limit."""
     if isinstance(value, float) and math.isnan(value):
         value = math.inf if kind == "max" else -math.inf  # a diverged run: worse than any limit
     ok = (value <= limit) if kind == "max" else (value >= limit)
     ok = bool(ok and not math.isnan(value))
     return RequirementResult(name, float(limit), float(value), ok, unit, kind, step, detail)
+
+
+requirement_check = _check
 
 
 @dataclass
@@ -97,6 +104,7 @@ class Verification:
     loop: LoopAnalysis
     frequency_requirements: list
     diagnosis: list = field(default_factory=list)
+    members: list = field(default_factory=list)  # (plant name, Verification) per member of a multi-plant spec
 
     @property
     def passed(self) -> bool:
@@ -106,7 +114,8 @@ class Verification:
         out = []
         for s in self.scenarios:
             out += [(s.name, r) for r in s.requirements if not r.passed and not r.advisory]
-        out += [("loop", r) for r in self.frequency_requirements if not r.passed]
+        out += [("loop" if r.plant is None else f"loop@{r.plant}", r) for r in self.frequency_requirements
+                if not r.passed]
         return out
 
     def worst(self, name: str):
@@ -124,7 +133,17 @@ class Verification:
         d["stable"] = next((r.passed for r in self.frequency_requirements if r.name == "closed_loop_stable"),
                            self.loop.stable)
         d["requirements"] = [r.to_dict() for r in self.frequency_requirements]
+        if self.members:
+            d["plants"] = [_member_frequency(name, v) for name, v in self.members]
         return d
+
+
+def _member_frequency(name: str, v: "Verification") -> dict:
+    m = v.loop.margins
+    return {"plant": name, "min_abs_phase_margin_deg": _j(m.min_abs_phase_margin_deg),
+            "gain_crossover_hz": m.gain_crossover_hz, "crossovers": m.to_dict().get("crossovers"),
+            "stable": next((r.passed for r in v.frequency_requirements if r.name == "closed_loop_stable"), v.loop.stable),
+            "passed": v.passed}
 
 
 def simulate_scenario(problem: DesignProblem, design: Design, sc):
@@ -140,11 +159,28 @@ def simulate_scenario(problem: DesignProblem, design: Design, sc):
 def verify(problem: DesignProblem, design: Design) -> Verification:
     """Check ``design`` against every requirement of ``problem`` by its exact definition.
 
+    On a multi-plant problem every member is verified on its own and the results are
+    merged: scenario names get ``@<plant>``, loop requirements carry the plant, the
+    verdict is the conjunction, and ``loop`` is the nominal plant's analysis.
+
     Returns
     -------
     Verification
         Per-scenario trajectories, metrics and requirement verdicts, and the loop analysis.
     """
+    if not problem.multi_plant:
+        return _verify_one(problem, design)
+    parts = [(p.name, _verify_one(problem.with_plant(p), design)) for p in problem.members]
+    scenarios, freq = [], []
+    for name, v in parts:
+        for s in v.scenarios:
+            s.name = f"{s.name}@{name}"
+            scenarios.append(s)
+        freq += [replace(r, plant=name, detail=f"{name}: {r.detail}") for r in v.frequency_requirements]
+    return Verification(scenarios, parts[0][1].loop, freq, members=parts)
+
+
+def _verify_one(problem: DesignProblem, design: Design) -> Verification:
     plant = problem.plant
     unit = plant.output_unit
     loop = analyze_loop(plant.num, plant.den, design.num, design.den, plant.Ts, plant.band_hz,

@@ -1,0 +1,34 @@
+# One blocked-force PID in the form (6-1) for all three IPMC fingers (Table 4-3 models).
+description: >-
+  The three fingers' tip force with the time-domain requirements of Section 6.2 (overshoot < 20 %,
+  10-90 % rise < 2.5 s, 5 % settling < 7.5 s), phase margin 60 deg, zero steady-state error,
+  +/-3 V; scenarios are the 1 mN and 100 uN steps (Figs. 6-8, 6-9) and the grasp profile of Fig. 6-10.
+plants: [ipmc1-force, ipmc2-force, ipmc3-force]
+controller:
+  family: pid
+  method: search             # exact worst case over the three fingers
+  form: zoh
+  derivative_filter: 0.01 s
+  anti_windup: 0.05          # Ka, N/V (back-calculation; scaled to the force loop like Ka = 50 mm/V is to position)
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-1mN
+    duration: 20 s
+    reference: [{at: 1 s, value: 1 mN}]
+  - name: step-100uN
+    duration: 20 s
+    reference: [{at: 1 s, value: 100 uN}]
+  - name: grasp-profile
+    duration: 48 s
+    reference:                  # approach, grasp, release (Fig. 6-10)
+      - {at: 18 s, value: 100 uN}
+      - {at: 28 s, value: 1 mN}
+      - {at: 38 s, value: 500 uN}
+objective: fastest_settling

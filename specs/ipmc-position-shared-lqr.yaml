@@ -1,0 +1,41 @@
+# One integrator-augmented LQR with observer (5-5) for all three position fingers.
+description: >-
+  The observer and the gains are designed on finger 1's model (the largest DC gain of the
+  three; with finger 2's model inside, the loop on finger 1 is unstable, closed-loop pole
+  radius 1.29, whatever the weights); the weights and the observer factor are searched on the worst case over the three
+  fingers, each checked against Section 5.3 (overshoot < 20 %, 10-90 % rise < 2.5 s, 5 %
+  settling < 7.5 s, phase margin 60 deg, zero steady-state error, +/-3 V).
+plant: ipmc1-position          # the model inside the controller
+plants: [ipmc1-position, ipmc2-position, ipmc3-position]
+controller:
+  family: lqr
+  weights: {structure: output, q: [1e-4, 1e2], q_i: [1e-6, 1e1], r: 1}   # searched on a log grid
+  observer: poles
+  observer_factor: [1.2, 10] # observer poles = slowest controller poles / factor; searched (Section 5.4 uses 10)
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-plus-0.6mm
+    duration: 20 s
+    reference: [{at: 1 s, value: 0.6 mm}]
+  - name: step-minus-0.3mm
+    duration: 20 s
+    reference: [{at: 1 s, value: -0.3 mm}]
+  - name: step-plus-100um
+    duration: 20 s
+    reference: [{at: 1 s, value: 100 um}]
+  - name: step-minus-50um
+    duration: 20 s
+    reference: [{at: 1 s, value: -50 um}]
+  - name: ramp-3.33um-per-s
+    duration: 40 s
+    reference: [{at: 1 s, value: 100 um, ramp: 30 s}]   # 0 -> 100 um in 30 s (Fig. 6-4)
+    requirements:
+      tracking_error_max: 10 um   # ours: below the laser sensor's 10 um noise std
+objective: fastest_settling

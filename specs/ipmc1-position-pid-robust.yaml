@@ -1,0 +1,47 @@
+# IPMC finger 1 position loop: a PID in the form (6-1) designed for +/-20 % gain uncertainty.
+description: >-
+  Finger 1 tip position with the requirements of Section 5.3 (line 919): overshoot < 20 %,
+  10-90 % rise < 2.5 s, 5 % settling < 7.5 s, phase margin 60 deg, zero steady-state error,
+  +/-3 V. Scenarios are the macro and micro steps of Figs. 6-1/6-2 and the ramp of Fig. 6-4.
+plant: ipmc1-position
+controller:
+  family: pid
+  method: search             # exact worst case over the nominal and the design members
+  form: zoh                  # eq. (6-1): Kc (Kp + Ki Ts/(z-1) + Kd (z-1)/(T (z - e^(-Ts/T))))
+  derivative_filter: 0.01 s  # T of (5-3)/(6-1)
+  anti_windup: 50            # Ka, mm/V, back-calculation as in Table 5-1
+actuator: {min: -3 V, max: 3 V}
+requirements:
+  overshoot_max: 20 %
+  rise_time_max: 2.5 s
+  settling_time_max: 7.5 s
+  settling_band: 5 %
+  zero_steady_state_error: true
+  phase_margin_min: 60 deg
+scenarios:
+  - name: step-plus-0.6mm
+    duration: 20 s
+    reference: [{at: 1 s, value: 0.6 mm}]
+  - name: step-minus-0.3mm
+    duration: 20 s
+    reference: [{at: 1 s, value: -0.3 mm}]
+  - name: step-plus-100um
+    duration: 20 s
+    reference: [{at: 1 s, value: 100 um}]
+  - name: step-minus-50um
+    duration: 20 s
+    reference: [{at: 1 s, value: -50 um}]
+  - name: ramp-3.33um-per-s
+    duration: 40 s
+    reference: [{at: 1 s, value: 100 um, ramp: 30 s}]   # 0 -> 100 um in 30 s (Fig. 6-4)
+    requirements:
+      tracking_error_max: 10 um   # ours: below the laser sensor's 10 um noise std
+objective: fastest_settling
+uncertainty:                 # the gain of a finger drifts with hydration: design for the set, not the model
+  - name: gain-20pct
+    perturb: gain
+    amount: 20 %
+    samples: 200
+    seed: 1
+    design_samples: 6        # the first 6 members join the nominal in synthesis (worst case)
+    min_pass_fraction: 90 %  # requirement: 95 % lower confidence bound on the pass fraction >= 0.9

@@ -1,0 +1,93 @@
+"""Where batch work runs: in this process, on a local process pool, or on a Dask cluster.
+
+Batch compiles (one task per spec) and Monte-Carlo verification (one task per chunk of
+members) only need an ordered ``map``. Tasks are pure functions of their (pickled)
+arguments and seeded, so a result does not depend on which executor ran it.
+
+The Dask scheduler address comes from ``--dask ADDRESS`` or, failing that, from the
+config key ``dask`` in the ``[tool.synth]`` table of ``pyproject.toml`` in the working
+directory (``jobs`` there sets the default local pool size).
+"""
+from __future__ import annotations
+
+import tomllib
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import InputError
+
+__all__ = ["Executor", "open_executor", "project_config"]
+
+
+class Executor:
+    """An ordered ``map`` over one of the backends; ``kind`` is ``serial``, ``process`` or ``dask``."""
+
+    def __init__(self, kind: str, impl=None, workers: int = 1, address: str | None = None):
+        self.kind, self._impl, self.workers, self.address = kind, impl, workers, address
+
+    def map(self, fn, tasks):
+        """Results of ``fn`` over ``tasks`` in task order (an iterator for the local backends)."""
+        tasks = list(tasks)
+        if self.kind == "serial":
+            return map(fn, tasks)
+        if self.kind == "process":
+            return self._impl.map(fn, tasks)
+        futures = self._impl.map(fn, tasks, pure=False)
+        return iter(self._impl.gather(futures))
+
+    def describe(self) -> str:
+        if self.kind == "dask":
+            return f"Dask cluster at {self.address} ({self.workers} workers)"
+        if self.kind == "process":
+            return f"local process pool ({self.workers} processes)"
+        return "this process"
+
+
+def project_config(directory: str | Path = ".") -> dict:
+    """The ``[tool.synth]`` table of ``pyproject.toml`` in ``directory`` (empty when absent)."""
+    p = Path(directory) / "pyproject.toml"
+    if not p.is_file():
+        return {}
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: not valid TOML ({exc})") from None
+    cfg = data.get("tool", {}).get("synth", {})
+    if not isinstance(cfg, dict):
+        raise InputError(f"{p}: [tool.synth] must be a table")
+    return cfg
+
+
+@contextmanager
+def open_executor(jobs: int = 1, dask: str | object | None = None):
+    """Context manager yielding an :class:`Executor`.
+
+    Parameters
+    ----------
+    jobs : int
+        Local processes (1: run in this process).
+    dask : str or distributed cluster, optional
+        Scheduler address (``tcp://host:8786``) or a cluster object (e.g. ``LocalCluster``);
+        overrides ``jobs``.
+    """
+    if dask is not None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError("--dask needs the 'distributed' package: pip install 'synth[dask]'") from None
+        try:
+            client = Client(dask, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {dask}: {exc}") from None
+        try:
+            n = len(client.scheduler_info().get("workers", {}))
+            yield Executor("dask", client, n, str(getattr(dask, "scheduler_address", dask)))
+        finally:
+            client.close()
+        return
+    if jobs <= 1:
+        yield Executor("serial")
+        return
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        yield Executor("process", pool, jobs)

@@ -1,0 +1,306 @@
+"""The gripper sequence stage: committed finger controllers run together through pick, hold and release.
+
+``run_sequence`` reads a sequence file (:mod:`synth.spec.sequence`), rebuilds every
+finger's position and force controllers from their lock certificates, simulates each
+finger with the two-mode model of :mod:`synth.sim.hybrid`, checks every phase's
+requirements by their definitions (STEPSPECS on the force and position steps, contact
+timing, hold error, voltage, the voltage jump at each switch) and writes
+``<out>/<stem>/sequence.json``, one CSV per finger and a plot per finger.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .analysis.stepinfo import step_metrics
+from .errors import SpecError
+from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
+from .sim.hybrid import simulate_finger
+from .spec.load import load_problem
+from .spec.sequence import SequenceSpec
+from .spec.validate import validate_document
+from .spec.yamlio import position_of, read_yaml
+from .units import UnitError, parse_quantity
+from .verify.verifier import requirement_check
+
+__all__ = ["SequenceResult", "load_sequence", "run_sequence"]
+
+
+@dataclass
+class SequenceResult:
+    path: str
+    passed: bool
+    certificate: dict
+    messages: list
+    out_dir: Path | None = None
+
+
+@dataclass
+class _Finger:
+    name: str
+    entry: object
+    position: object  # DesignProblem of the position spec
+    force: object
+    pos_design: object
+    force_design: object
+    pos_cert: str
+    force_cert: str
+    object_at: float
+
+
+def _qty(value, unit, data, key, spath) -> float:
+    try:
+        return parse_quantity(value, unit)
+    except UnitError as exc:
+        raise SpecError(f"{'.'.join(map(str, key))}: {exc}", position_of(data, key, spath)) from None
+
+
+def _design_for(spec_path: str, controllers: Path, data, key, spath):
+    from .pipeline import design_from_certificate
+    p = Path(spec_path)
+    if not p.is_absolute():
+        p = (Path(spath).parent / p) if not p.exists() else p
+    try:
+        problem = load_problem(p)
+    except FileNotFoundError:
+        raise SpecError(f"spec {spec_path!r} not found", position_of(data, key, spath)) from None
+    lock = controllers / f"{p.stem}.json"
+    if not lock.is_file():
+        raise SpecError(f"no committed controller {lock} for {spec_path}: compile it first",
+                        position_of(data, key, spath))
+    cert = json.loads(lock.read_text(encoding="utf-8"))
+    if cert.get("spec_sha256") != problem.spec_sha256:
+        raise SpecError(f"{lock} was written for another version of {spec_path}: recompile it",
+                        position_of(data, key, spath))
+    design = design_from_certificate(cert, problem)
+    if design.runner is not None:
+        raise SpecError(f"{spec_path}: a {design.family} controller runs an optimisation each sample; the gripper "
+                        "sequence switches linear controllers (pid, lqr)", position_of(data, key, spath))
+    if problem.plant.has_feedthrough:
+        raise SpecError(f"{spec_path}: plant {problem.plant.name} has direct feedthrough; the finger model needs "
+                        "strictly proper plants", position_of(data, key, spath))
+    return problem, design, str(lock)
+
+
+def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
+    """Parse and validate a sequence file and resolve its fingers; raises SpecError with file and line."""
+    spath = str(path)
+    data = read_yaml(path, SpecError)
+    seq = validate_document(SequenceSpec, data, spath, SpecError, what="sequence")
+    fingers = []
+    Ts = None
+    for i, f in enumerate(seq.fingers):
+        pos, pdes, pc = _design_for(f.position_spec, Path(controllers), data, ("fingers", i, "position_spec"), spath)
+        frc, fdes, fc = _design_for(f.force_spec, Path(controllers), data, ("fingers", i, "force_spec"), spath)
+        for pr, key in ((pos, "position_spec"), (frc, "force_spec")):
+            if Ts is None:
+                Ts = pr.Ts
+            if not math.isclose(pr.Ts, Ts):
+                raise SpecError(f"{f.name}: {pr.plant.name} has Ts {pr.Ts:g} s, the others {Ts:g} s",
+                                position_of(data, ("fingers", i, key), spath))
+        obj = _qty(f.object_at, pos.plant.output_unit, data, ("fingers", i, "object_at"), spath)
+        if obj <= 0:
+            raise SpecError("object_at must be positive (fingers close in the + direction)",
+                            position_of(data, ("fingers", i, "object_at"), spath))
+        fingers.append(_Finger(f.name, f, pos, frc, pdes, fdes, pc, fc, obj))
+    return seq, data, fingers
+
+
+def _step(t, y, k0, k1, start, value, rq, label, unit, checks, metrics):
+    """STEPSPECS on y[k0:k1] for a step start -> value at k0 (sample before the step included)."""
+    ka = max(k0 - 1, 0)
+    tt = t[ka:k1] - t[k0]
+    sm = step_metrics(tt, y[ka:k1] - start, yss=value - start, band_pct=rq.settling_band, target=value - start)
+    metrics[label] = {"at_s": float(t[k0]), "from": start, "to": value, "overshoot_pct": sm.overshoot_pct,
+                      "rise_time_s": sm.rise_time_s, "settling_time_s": sm.settling_time_s,
+                      "final_value": sm.final_value + start}
+    d = f"{label}: {start:g} -> {value:g} {unit} at {t[k0]:g} s"
+    if rq.overshoot_max is not None:
+        checks.append(requirement_check(f"{label}.overshoot", sm.overshoot_pct, rq.overshoot_max, "%", detail=d))
+    if rq.rise_time_max is not None:
+        checks.append(requirement_check(f"{label}.rise_time", sm.rise_time_s, rq.rise_time_max, "s", detail=d))
+    if rq.settling_time_max is not None:
+        checks.append(requirement_check(f"{label}.settling_time", sm.settling_time_s, rq.settling_time_max, "s",
+                                        detail=f"{d}; {rq.settling_band:g} % band"))
+    return sm
+
+
+def _verify_finger(seq, fg: _Finger, tr, data, spath):
+    ph, rq = seq.phases, seq.requirements
+    t = tr.t
+    punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
+    touch = _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath)
+    grasp = _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath)
+    rel_to = _qty(ph.release_to, punit, data, ("phases", "release_to"), spath)
+    k_app = int(np.searchsorted(t, ph.approach_at - 1e-9))
+    k_grasp = int(np.searchsorted(t, ph.grasp_at - 1e-9))
+    k_rel = tr.release_k
+    checks, metrics = [], {}
+    tc = (t[tr.contact_k] - t[k_app]) if tr.contact_k is not None else math.inf
+    metrics["contact_time_s"] = float(t[tr.contact_k]) if tr.contact_k is not None else None
+    checks.append(requirement_check("approach.contact_time", tc, rq.contact_within, "s",
+                                    detail="time from approach_at to the first sample at which the tip touches"))
+    if tr.contact_k is not None and tr.contact_k < k_grasp:
+        _step(t, tr.force, tr.contact_k, k_grasp, 0.0, touch, rq.touch, "touch", funit, checks, metrics)
+    else:
+        checks.append(requirement_check("touch.contact_before_grasp", tc + ph.approach_at, ph.grasp_at, "s",
+                                        detail="contact must happen before grasp_at"))
+    sm = _step(t, tr.force, k_grasp, k_rel, touch, grasp, rq.grasp, "grasp", funit, checks, metrics)
+    if tr.contact_k is not None:
+        held = bool(np.all(tr.contact[tr.contact_k:k_rel] == 1))
+        checks.append(requirement_check("hold.contact_kept", 0.0 if held else 1.0, 0.0, "lost",
+                                        detail="the tip stays in contact from contact to release_at"))
+    if rq.hold_error_max is not None:
+        lim = _qty(rq.hold_error_max, funit, data, ("requirements", "hold_error_max"), spath)
+        ts = sm.settling_time_s if math.isfinite(sm.settling_time_s) else (t[k_rel] - t[k_grasp])
+        k_h = min(k_grasp + int(math.ceil(ts / (t[1] - t[0]))), k_rel - 1)
+        err = float(np.max(np.abs(tr.force[k_h:k_rel] - grasp))) if k_h < k_rel else math.inf
+        metrics["hold_from_s"] = float(t[k_h])
+        checks.append(requirement_check("hold.force_error", err, lim, funit,
+                                        detail="max |F - grasp_force| from the grasp step's settling to release_at"))
+    k_ret = tr.retract_k
+    metrics["retract_s"] = float(t[k_ret]) if k_ret is not None else None
+    if rq.unload_within is not None:
+        tu = (t[k_ret] - t[k_rel]) if k_ret is not None else math.inf
+        checks.append(requirement_check("release.unload_time", tu, rq.unload_within, "s",
+                                        detail="time from release_at until the force is at or below unload_force"))
+    if k_ret is not None:
+        _step(t, tr.position, k_ret, len(t), fg.object_at, rel_to, rq.release, "release", punit, checks, metrics)
+    metrics["contact_lost_s"] = float(t[tr.lost_k]) if tr.lost_k is not None else None
+    checks.append(requirement_check("release.contact_lost", 0.0 if tr.lost_k is not None else 1.0, 0.0, "kept",
+                                    detail="the finger lets go of the object after release_at"))
+    metrics["u_at_contact_V"] = float(tr.u[tr.contact_k - 1]) if tr.contact_k else None
+    jumps = []
+    for k, a, b in tr.switches:
+        j = abs(tr.u[k] - tr.u[k - 1]) if k > 0 else abs(tr.u[k])
+        jumps.append({"k": k, "t_s": float(t[k]), "from": "force" if a else "position", "to": "force" if b else "position",
+                      "voltage_jump_V": float(j)})
+        checks.append(requirement_check("switch.voltage_jump", float(j), rq.switch_jump_max, "V",
+                                        detail=f"|u(k) - u(k-1)| at the switch to {'force' if b else 'position'} "
+                                               f"control at {t[k]:g} s"))
+    metrics["switches"] = jumps
+    lo, hi = seq.actuator.min, seq.actuator.max
+    upk = float(np.max(np.abs(tr.u)))
+    checks.append(requirement_check("voltage", upk, max(abs(lo), abs(hi)), "V",
+                                    detail=f"applied voltage within [{lo:g}, {hi:g}] V (true saturation)"))
+    metrics["u_max_V"], metrics["u_min_V"] = float(np.max(tr.u)), float(np.min(tr.u))
+    return checks, metrics
+
+
+def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: str | Path = "controllers",
+                 log=lambda s: None) -> SequenceResult:
+    """Simulate and verify a gripper sequence; write its certificate, CSVs and plots.
+
+    Returns
+    -------
+    SequenceResult
+    """
+    t0 = time.perf_counter()
+    path = Path(path)
+    spath = str(path)
+    seq, data, fingers = load_sequence(path, controllers)
+    ph = seq.phases
+    Ts = fingers[0].position.Ts
+    N = int(math.floor(ph.duration / Ts + 1e-9)) + 1
+    t = np.arange(N) * Ts
+    k_rel = int(np.searchsorted(t, ph.release_at - 1e-9))
+    rows, trajs, messages = [], [], []
+    for fg in fingers:
+        punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
+        app = _qty(ph.approach_to, punit, data, ("phases", "approach_to"), spath)
+        rel = _qty(ph.release_to, punit, data, ("phases", "release_to"), spath)
+        if app <= fg.object_at:
+            raise SpecError(f"approach_to ({app:g} {punit}) must lie beyond {fg.name}'s object_at "
+                            f"({fg.object_at:g} {punit}) so the tip reaches the object",
+                            position_of(data, ("phases", "approach_to"), spath))
+        r_pos = np.where(t >= ph.approach_at - 1e-12, app, 0.0)
+        r_pos = np.where(t >= ph.release_at - 1e-12, rel, r_pos)
+        touch = _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath)
+        grasp = _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath)
+        r_f = np.where(t >= ph.grasp_at - 1e-12, grasp, touch)
+        r_f = np.where(t >= ph.release_at - 1e-12, 0.0, r_f)
+        unload = _qty(ph.unload_force, funit, data, ("phases", "unload_force"), spath)
+        ts0 = time.perf_counter()
+        tr = simulate_finger(t, fg.position.plant_ss(), fg.force.plant_ss(), fg.pos_design.controller,
+                             fg.pos_design.anti_windup, fg.force_design.controller, fg.force_design.anti_windup,
+                             fg.object_at, r_pos, r_f, k_rel, (seq.actuator.min, seq.actuator.max), unload)
+        sim_s = time.perf_counter() - ts0
+        checks, metrics = _verify_finger(seq, fg, tr, data, spath)
+        passed = all(c.passed for c in checks)
+        for c in checks:
+            if not c.passed:
+                messages.append(f"{fg.name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
+        log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; contact at {metrics['contact_time_s']} s, "
+            f"simulated in {sim_s * 1e3:.1f} ms")
+        rows.append({"name": fg.name, "passed": passed, "object_at": fg.object_at, "position_unit": punit,
+                     "force_unit": funit, "position_plant": fg.position.plant.name,
+                     "force_plant": fg.force.plant.name, "position_controller": fg.pos_cert,
+                     "force_controller": fg.force_cert,
+                     "position_plant_model": {"num": fg.position.plant.num.tolist(), "den": fg.position.plant.den.tolist()},
+                     "force_plant_model": {"num": fg.force.plant.num.tolist(), "den": fg.force.plant.den.tolist()},
+                     "csv": f"{fg.name}.csv", "metrics": metrics, "requirements": [c.to_dict() for c in checks],
+                     "simulation_ms": sim_s * 1e3})
+        trajs.append(tr)
+    contacts = [r["metrics"]["contact_time_s"] for r in rows]
+    held = all(c is not None and c < ph.grasp_at for c in contacts)
+    grip = requirement_check("gripper.all_fingers_touch_before_grasp", max(c if c is not None else math.inf
+                                                                            for c in contacts), ph.grasp_at, "s",
+                             detail="the last finger touches the object before grasp_at")
+    if not grip.passed:
+        messages.append(f"gripper: not every finger touches before grasp_at ({ph.grasp_at:g} s)")
+    passed = all(r["passed"] for r in rows) and held
+    cert = {"synth_version": __version__, "sequence": spath,
+            "sequence_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "passed": bool(passed),
+            "Ts": Ts, "duration_s": ph.duration, "actuator": {"min_V": seq.actuator.min, "max_V": seq.actuator.max},
+            "model": "see synth.sim.hybrid: free deflection Gp u always; contact from the first approach sample with "
+                     "p >= object_at; then tip blocked at object_at, F = max(0, Gf (u - u_c)) from rest, u_c the voltage "
+                     "at contact; at release_at the force reference goes to 0 and position control takes over once F <= "
+                     "unload_force; released contact ends when Gf (u - u_c) <= 0; bumpless switches set the incoming "
+                     "controller's integrator so its first output equals the previous applied voltage",
+            "gripper_requirements": [grip.to_dict()], "fingers": rows, "wall_s": time.perf_counter() - t0}
+    out = Path(out_dir) / path.stem
+    with staged_directory(out) as tmp:
+        for fg, tr in zip(fingers, trajs):
+            write_text_atomic(tmp / f"{fg.name}.csv", csv_text({
+                "t": tr.t, "mode": tr.mode, "contact": tr.contact, "r_position": tr.r_position, "position": tr.position,
+                "free_deflection": tr.free_deflection, "r_force": tr.r_force, "force": tr.force, "u": tr.u}))
+        write_json_atomic(tmp / "sequence.json", cert)
+        _plot(tmp / "sequence.png", fingers, trajs)
+    return SequenceResult(spath, bool(passed), cert, messages, out)
+
+
+def _plot(path: Path, fingers, trajs) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, len(fingers), figsize=(4.2 * len(fingers), 7.5), sharex=True, squeeze=False)
+    for j, (fg, tr) in enumerate(zip(fingers, trajs)):
+        a, b, c = axes[:, j]
+        a.plot(tr.t, tr.r_position, "k--", lw=0.8, label="reference")
+        a.plot(tr.t, tr.position, lw=1.2, label="tip")
+        a.plot(tr.t, tr.free_deflection, lw=0.8, alpha=0.6, label="free deflection")
+        a.axhline(fg.object_at, color="gray", lw=0.6)
+        a.set_title(fg.name)
+        a.set_ylabel(f"position, {fg.position.plant.output_unit}")
+        scale, funit = (1e3, "mN") if fg.force.plant.output_unit == "N" else (1.0, fg.force.plant.output_unit)
+        b.plot(tr.t, tr.r_force * scale, "k--", lw=0.8)
+        b.plot(tr.t, tr.force * scale, lw=1.2)
+        b.set_ylabel(f"force, {funit}")
+        c.plot(tr.t, tr.u, lw=1.0)
+        c.set_ylabel("voltage, V")
+        c.set_xlabel("time, s")
+        for ax in (a, b, c):
+            ax.fill_between(tr.t, 0, 1, where=tr.mode == 1, transform=ax.get_xaxis_transform(), alpha=0.08,
+                            color="tab:orange", lw=0)
+            ax.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,111 @@
+"""Sampled uncertainty sets around an identified model: gain, pole radius, coefficient rounding, interval boxes.
+
+Every member is a :class:`~synth.plant.model.Plant` (same sample time, unit and band as
+the model it perturbs) named ``<plant>~<kind>[i]``, drawn from a seeded generator, so a
+set is reproducible from (plant, kind, amount or digits, samples, seed) alone and
+a member can be rebuilt on any machine.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import control as ct
+import numpy as np
+
+from ..errors import InputError
+from .checks import interval_members
+
+__all__ = ["perturbed_plants", "rounding_half_unit"]
+
+MAX_POLE_RADIUS = 0.9999  # a radius perturbation is clipped below the unit circle
+
+
+def rounding_half_unit(c: np.ndarray, digits: int) -> np.ndarray:
+    """Half a unit in the ``digits``-th significant digit of each coefficient (0 for exact zeros)."""
+    c = np.asarray(c, float)
+    out = np.zeros_like(c)
+    nz = c != 0
+    out[nz] = 0.5 * 10.0 ** (np.floor(np.log10(np.abs(c[nz]))) - digits + 1)
+    return out
+
+
+def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None = None,
+                     digits: int | None = None) -> list:
+    """Members of an uncertainty set around ``plant``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The model to perturb (for ``interval``: a plant with an interval form).
+    kind : {"gain", "pole_radius", "rounding", "interval"}
+        ``gain``: numerator times a factor uniform in [1 - amount, 1 + amount];
+        ``pole_radius``: every pole's radius times such a factor (clipped below 1), numerator
+        rescaled so the DC gain is kept; ``rounding``: every numerator and denominator
+        coefficient (except the monic leading 1) uniform within half a unit of its
+        ``digits``-th significant digit; ``interval``: coefficients uniform in the plant's
+        continuous coefficient boxes, discretised with the plant file's method.
+    n : int
+        Number of members.
+    seed : int
+        Seed of numpy's default generator.
+    amount : float, optional
+        Fraction (0.2 for +/-20 %), for gain and pole_radius.
+    digits : int, optional
+        Significant digits, for rounding.
+
+    Returns
+    -------
+    list of Plant
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    if kind == "interval":
+        if plant.interval is None:
+            raise InputError(f"plant {plant.name!r} has no interval form to sample")
+        num_b, den_b, method = plant.interval
+        nums, dens = interval_members(num_b, den_b, n, seed)
+        for i in range(n):
+            G = ct.sample_system(ct.tf(nums[i], dens[i]), plant.Ts, method=method)
+            out.append(replace(plant, sys=G, name=f"{plant.name}~interval[{i}]", checks=()))
+        return out
+    if kind in ("gain", "pole_radius") and (amount is None or not 0 < amount < 1):
+        raise InputError(f"a {kind} perturbation needs an amount between 0 and 100 %")
+    if kind == "rounding" and (digits is None or digits < 1):
+        raise InputError("a rounding perturbation needs digits >= 1")
+    num0, den0 = plant.num, plant.den
+    for i in range(n):
+        if kind == "gain":
+            f = rng.uniform(1 - amount, 1 + amount)
+            G = ct.tf(num0 * f, den0, plant.Ts)
+            tag = f"x{f:.4f}"
+        elif kind == "pole_radius":
+            f = rng.uniform(1 - amount, 1 + amount)
+            p = np.asarray(plant.sys.poles(), complex)
+            r = np.abs(p)
+            p = np.where(r > 0, p / np.where(r > 0, r, 1) * np.minimum(r * f, MAX_POLE_RADIUS), p)
+            den = np.real(np.poly(p))
+            G = ct.tf(num0, den, plant.Ts)
+            G = ct.tf(num0 * plant.dc_gain / float(np.real(ct.dcgain(G))), den, plant.Ts)
+            tag = f"x{f:.4f}"
+        elif kind == "rounding":
+            hn = rounding_half_unit(num0, digits)
+            hd = rounding_half_unit(den0, digits)
+            hd[0] = 0.0  # the monic leading coefficient is exact
+            num = num0 + rng.uniform(-1, 1, num0.shape) * hn
+            den = den0 + rng.uniform(-1, 1, den0.shape) * hd
+            G = ct.tf(num, den, plant.Ts)
+            tag = ""
+        else:
+            raise InputError(f"unknown perturbation {kind!r}; expected gain, pole_radius, rounding or interval")
+        out.append(replace(plant, sys=G, name=f"{plant.name}~{kind}[{i}]{tag}", checks=()))
+    return out
+
+
+def member_dc_gain(plant) -> float:
+    """DC gain of a member (inf for a pole at z = 1)."""
+    try:
+        g = float(np.real(ct.dcgain(plant.sys)))
+    except (ZeroDivisionError, FloatingPointError):
+        return math.inf
+    return g

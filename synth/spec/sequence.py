@@ -1,0 +1,93 @@
+"""Schema of a gripper sequence file: fingers, their committed controllers, the phases and their requirements.
+
+A sequence runs several fingers together through approach (position control), touch
+(force control from the moment of contact), grasp (a larger force), hold and release
+(position control again), the pick-hold-release operation of Figs. 6-10 and 6-14. It
+designs nothing: every controller is the committed certificate of a spec.
+"""
+from __future__ import annotations
+
+from pydantic import Field, field_validator, model_validator
+
+from .schema import Actuator
+from .types import OutputQuantity, Percent, Seconds, Volts
+from .validate import StrictModel
+
+__all__ = ["SequenceSpec", "FingerEntry", "Phases", "SequenceRequirements", "StepRequirements"]
+
+
+class FingerEntry(StrictModel):
+    """One finger: the specs whose committed controllers (and nominal plants) it runs, and where the object is."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=40)
+    position_spec: str
+    force_spec: str
+    object_at: OutputQuantity  # tip position of the object's surface (position unit)
+
+
+class Phases(StrictModel):
+    """Timing and references of the operation (all fingers share the supervisor's clock)."""
+
+    approach_at: Seconds
+    approach_to: OutputQuantity  # position reference, beyond the object's surface so the tip reaches it
+    touch_force: OutputQuantity  # force reference from the moment of contact
+    grasp_at: Seconds
+    grasp_force: OutputQuantity
+    release_at: Seconds            # the force reference goes to zero (unloading)
+    unload_force: OutputQuantity = "10 uN"  # at or below it, position control takes over and retracts
+    release_to: OutputQuantity = "0 mm"
+    duration: Seconds
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not 0 <= self.approach_at < self.grasp_at < self.release_at < self.duration:
+            raise ValueError("phases must satisfy 0 <= approach_at < grasp_at < release_at < duration")
+        if self.duration > 600:
+            raise ValueError("duration must be at most 600 s")
+        return self
+
+
+class StepRequirements(StrictModel):
+    """STEPSPECS requirements of the steps of one phase."""
+
+    overshoot_max: Percent | None = None
+    rise_time_max: Seconds | None = None
+    settling_time_max: Seconds | None = None
+    settling_band: Percent = 5.0
+
+
+class SequenceRequirements(StrictModel):
+    """What every finger must do in every phase."""
+
+    contact_within: Seconds                      # approach: contact no later than this after approach_at
+    touch: StepRequirements = StepRequirements()   # force step 0 -> touch_force at contact
+    grasp: StepRequirements = StepRequirements()   # force step touch_force -> grasp_force at grasp_at
+    hold_error_max: OutputQuantity | None = None  # |F - grasp_force| from grasp settling to release_at
+    unload_within: Seconds | None = None       # release: force at or below unload_force this long after release_at
+    release: StepRequirements = StepRequirements()  # position step object_at -> release_to from the retract
+    switch_jump_max: Volts = 0.05                # |u(k) - u(k-1)| at each controller switch (bumpless)
+
+    @field_validator("switch_jump_max")
+    @classmethod
+    def _pos(cls, v):
+        if v < 0:
+            raise ValueError("must not be negative")
+        return v
+
+
+class SequenceSpec(StrictModel):
+    """A gripper sequence: fingers run together through approach, touch, grasp, hold and release."""
+
+    kind: str = Field(pattern=r"^gripper-sequence$")
+    description: str | None = None
+    fingers: list[FingerEntry] = Field(min_length=1, max_length=10)
+    actuator: Actuator
+    phases: Phases
+    requirements: SequenceRequirements
+
+    @model_validator(mode="after")
+    def _names(self):
+        names = [f.name for f in self.fingers]
+        if len(set(names)) != len(names):
+            raise ValueError("finger names must be unique")
+        return self

@@ -1,0 +1,85 @@
+"""Monte-Carlo verification of one controller over the members of a sampled uncertainty set.
+
+Each member is verified with the same exact checks as the nominal design
+(:func:`synth.verify.verifier.verify`). The report gives the fraction of members that meet
+every requirement, a one-sided Clopper-Pearson lower confidence bound on the true fraction,
+the sample count, the seed and the worst member (smallest relative slack).
+
+Members are verified in chunks on an executor (serial, a local process pool or a Dask
+cluster, :mod:`synth.executor`). A chunk carries the problem, the controller as its
+certificate describes it and the member plants, so a worker needs no files; the result
+does not depend on where a chunk ran.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.stats import beta
+
+__all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncertainty_report"]
+
+CHUNK = 25  # members per task: large enough to amortise shipping the problem, small enough to spread
+
+
+def clopper_pearson_lower(k: int, n: int, confidence: float = 0.95) -> float:
+    """One-sided lower confidence bound on a success probability from ``k`` successes in ``n`` trials."""
+    if k == 0:
+        return 0.0
+    return float(beta.ppf(1 - confidence, k, n - k + 1))
+
+
+def member_summary(plant, ver) -> dict:
+    """Verdict, DC gain, worst relative slack and first failures of one member's verification."""
+    from ..plant.uncertainty import member_dc_gain
+    reqs = [r for s in ver.scenarios for r in s.requirements if not r.advisory] + list(ver.frequency_requirements)
+    worst = min(((r.slack / abs(r.limit)) if r.limit else (0.0 if r.passed else -math.inf))
+                if math.isfinite(r.slack) else -math.inf for r in reqs)
+    return {"member": plant.name, "passed": bool(ver.passed), "dc_gain": member_dc_gain(plant),
+            "num": [float(v) for v in plant.num], "den": [float(v) for v in plant.den],
+            "worst_relative_slack": float(worst),
+            "failures": [f"{s}: {r.name} {r.value:.4g} (limit {r.limit:g})" for s, r in ver.failures()[:5]]}
+
+
+def _verify_chunk(task) -> list:
+    """Worker: rebuild the controller from its certificate entry and verify each member plant."""
+    from ..pipeline import design_from_certificate
+    from .verifier import verify
+    problem, cert_part, plants = task
+    design = design_from_certificate(cert_part, problem)
+    return [member_summary(p, verify(problem.with_plant(p), design)) for p in plants]
+
+
+def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
+    """Summaries of ``plants`` verified against the controller ``cert_part`` describes, in member order."""
+    plants = list(plants)
+    tasks = [(problem.with_plant(problem.plant), cert_part, plants[i:i + CHUNK]) for i in range(0, len(plants), CHUNK)]
+    mapper = executor.map if executor is not None else map
+    out = []
+    for chunk in mapper(_verify_chunk, tasks):
+        out.extend(chunk)
+    return out
+
+
+def uncertainty_report(label: str, of: str, config, members: list) -> dict:
+    """The report of one uncertainty set from its members' summaries (see the module docstring)."""
+    n = len(members)
+    k = sum(m["passed"] for m in members)
+    conf = float(config.confidence)
+    lb = clopper_pearson_lower(k, n, conf)
+    worst = min(members, key=lambda m: (m["passed"], m["worst_relative_slack"]))
+    gains = np.array([m["dc_gain"] for m in members], float)
+    fin = gains[np.isfinite(gains)]
+    rep = {"name": label, "plant": of, "perturb": config.perturb, "amount_pct": config.amount,
+           "digits": config.digits, "samples": n, "seed": int(config.seed),
+           "design_samples": int(config.design_samples), "passed_members": int(k), "fraction": k / n,
+           "confidence": conf, "fraction_lower_bound": lb,
+           "bound": "one-sided Clopper-Pearson lower bound on the probability that a member meets every requirement",
+           "dc_gain_range": [float(fin.min()), float(fin.max())] if fin.size else None,
+           "worst_member": worst, "members": members}
+    if config.min_pass_fraction is not None:
+        need = config.min_pass_fraction / 100.0
+        rep["requirement"] = {"name": "pass_fraction_lower_bound", "limit": need, "value": lb, "passed": bool(lb >= need),
+                              "unit": "fraction", "kind": "min"}
+    rep["passed"] = rep.get("requirement", {}).get("passed", True)
+    return rep

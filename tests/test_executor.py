@@ -1,0 +1,64 @@
+"""Scale-out: the same results from this process, a local process pool and a Dask cluster (LocalCluster)."""
+import json
+from pathlib import Path
+
+import pytest
+from distributed import LocalCluster
+
+from synth.cli import main
+from synth.executor import open_executor, project_config
+from synth.robust import robustness_report
+
+SPECS = ["specs/ipmc3-position-lqr.yaml", "specs/ipmc-force-shared-pid.yaml"]
+
+
+def _untimed(x):
+    """A certificate without its wall-clock fields (the only part allowed to depend on where it ran)."""
+    if isinstance(x, dict):
+        return {k: _untimed(v) for k, v in x.items() if "wall" not in k and not k.endswith("_ms") and "_ms_" not in k}
+    if isinstance(x, list):
+        return [_untimed(v) for v in x]
+    return x
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        yield c
+
+
+def test_monte_carlo_on_dask_equals_local(cluster):
+    local = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7)
+    with open_executor(dask=cluster) as ex:
+        assert ex.kind == "dask" and ex.workers == 2
+        remote = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7, executor=ex)
+    with open_executor(jobs=2) as ex:
+        pooled = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7, executor=ex)
+    assert remote == local == pooled
+    assert 0 < local["passed"] < 60  # a set that separates members, so the equality means something
+
+
+def test_batch_compile_on_dask_writes_the_same_certificates(cluster, tmp_path, capsys):
+    common = ["--no-report", "--no-physical-limit", "--no-lock"]
+    assert main(["compile", *SPECS, "--out", str(tmp_path / "local"), "--jobs", "1", *common]) == 0
+    assert main(["compile", *SPECS, "--out", str(tmp_path / "dask"), "--dask", cluster.scheduler_address, *common]) == 0
+    err = capsys.readouterr().err
+    assert "Dask cluster at" in err
+    for spec in SPECS:
+        stem = Path(spec).stem
+        a = json.loads((tmp_path / "local" / stem / "controller.json").read_text())
+        b = json.loads((tmp_path / "dask" / stem / "controller.json").read_text())
+        assert a["passed"] and _untimed(a) == _untimed(b)
+        for sc in a["verification"]["scenarios"]:
+            assert (tmp_path / "local" / stem / sc["csv"]).read_text() == (tmp_path / "dask" / stem / sc["csv"]).read_text()
+
+
+def test_config_key_and_unreachable_scheduler(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "pyproject.toml").write_text('[tool.synth]\ndask = "tcp://127.0.0.1:9"\njobs = 2\n')
+    assert project_config() == {"dask": "tcp://127.0.0.1:9", "jobs": 2}
+    root = Path(__file__).resolve().parents[1]
+    code = main(["robust", str(root / "specs/ipmc1-position-pid.yaml"), "--controllers", str(root / "controllers"),
+                 "--samples", "2"])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err and "Traceback" not in err
