@@ -179,7 +179,7 @@ def _results(args):
                disable=len(args.specs) < 2 or not sys.stderr.isatty())
     jobs = args.jobs if len(good) > 1 else 1
     try:
-        with open_executor(jobs, _dask_address(args)) as ex:
+        with open_executor(jobs, args.dask) as ex:
             if len(good) > 1 or ex.kind == "dask":
                 print(f"compiling {len(good)} spec(s) on {ex.describe()}", file=sys.stderr)
             outcomes = iter(ex.map(_solve_task, [(Path(spec).stem, pr, not args.no_physical_limit) for spec, pr in good]))
@@ -206,7 +206,7 @@ def cmd_compile(args) -> int:
     worst = 0
     rows = []
     certs = []
-    _resolve_jobs(args)
+    _resolve_executor(args)
     for spec, res in _results(args):
         if isinstance(res, InputError):
             print(f"error: {res}", file=sys.stderr)
@@ -275,23 +275,28 @@ def cmd_report(args) -> int:
     return 0
 
 
-def _resolve_jobs(args) -> None:
+def _resolve_executor(args) -> None:
+    """Fill ``args.jobs`` and ``args.dask`` from the flags, else from [tool.synth] in ./pyproject.toml."""
+    from .executor import project_config
+    cfg = project_config() if args.jobs is None or not args.dask else {}
     if args.jobs is None:
-        from .executor import project_config
-        j = project_config().get("jobs", 1)
-        if not isinstance(j, int) or isinstance(j, bool):
+        args.jobs = cfg.get("jobs", 1)
+        if not isinstance(args.jobs, int) or isinstance(args.jobs, bool):
             raise InputError("pyproject.toml [tool.synth] jobs must be an integer")
-        args.jobs = j
     if args.jobs < 1:
         raise InputError("--jobs must be at least 1")
+    if not args.dask:
+        args.dask = cfg.get("dask")
+        if args.dask is not None and not isinstance(args.dask, str):
+            raise InputError("pyproject.toml [tool.synth] dask must be a string such as 'tcp://host:8786'")
 
 
 def cmd_robust(args) -> int:
-    _resolve_jobs(args)
+    _resolve_executor(args)
     from .executor import open_executor
     from .robust import parse_perturbation, robustness_report
     kind, amount, digits = parse_perturbation(args.perturb)
-    with open_executor(args.jobs, _dask_address(args)) as ex:
+    with open_executor(args.jobs, args.dask) as ex:
         rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed, digits=digits,
                                 executor=ex)
     if args.json:
@@ -299,22 +304,11 @@ def cmd_robust(args) -> int:
     else:
         w = rep["worst_member"]
         print(f"{rep['spec']} on {rep['samples']} members of {rep['name']} (seed {rep['seed']}, {ex.describe()}): "
-              f"{rep['passed']} meet every requirement ({rep['fraction']:.1%}; {rep['confidence']:.0%} lower bound "
+              f"{rep['passed_members']} meet every requirement ({rep['fraction']:.1%}; {rep['confidence']:.0%} lower bound "
               f"{rep['fraction_lower_bound']:.1%})")
         print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
               + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
-    return 0 if rep["passed"] == rep["samples"] else 1
-
-
-def _dask_address(args):
-    """--dask, else the [tool.synth] dask key of ./pyproject.toml, else None."""
-    if getattr(args, "dask", None):
-        return args.dask
-    from .executor import project_config
-    addr = project_config().get("dask")
-    if addr is not None and not isinstance(addr, str):
-        raise InputError("pyproject.toml [tool.synth] dask must be a string such as 'tcp://host:8786'")
-    return addr
+    return 0 if rep["passed"] else 1
 
 
 def cmd_sequence(args) -> int:

@@ -22,13 +22,14 @@ from . import __version__
 from .analysis.stepinfo import step_metrics
 from .errors import SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
+from .report.plots import sequence_plot
 from .sim.hybrid import simulate_finger
 from .spec.load import load_problem
 from .spec.sequence import SequenceSpec
 from .spec.validate import validate_document
 from .spec.yamlio import position_of, read_yaml
 from .units import UnitError, parse_quantity
-from .verify.verifier import requirement_check
+from .verify.verifier import RequirementResult, requirement_check
 
 __all__ = ["SequenceResult", "load_sequence", "run_sequence"]
 
@@ -52,7 +53,13 @@ class _Finger:
     force_design: object
     pos_cert: str
     force_cert: str
-    object_at: float
+    object_at: float       # position unit
+    approach_to: float     # position unit
+    release_to: float      # position unit
+    touch_force: float     # force unit
+    grasp_force: float
+    unload_force: float
+    hold_error_max: float | None
 
 
 def _qty(value, unit, data, key, spath) -> float:
@@ -93,6 +100,9 @@ def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
     """Parse and validate a sequence file and resolve its fingers; raises SpecError with file and line."""
     spath = str(path)
     data = read_yaml(path, SpecError)
+    if isinstance(data, dict) and "kind" not in data and "controller" in data:
+        raise SpecError(f"{path} is a spec, not a gripper sequence (kind: gripper-sequence): run 'synth compile {path}'",
+                        position_of(data, ("controller",), spath))
     seq = validate_document(SequenceSpec, data, spath, SpecError, what="sequence")
     fingers = []
     Ts = None
@@ -105,11 +115,25 @@ def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
             if not math.isclose(pr.Ts, Ts):
                 raise SpecError(f"{f.name}: {pr.plant.name} has Ts {pr.Ts:g} s, the others {Ts:g} s",
                                 position_of(data, ("fingers", i, key), spath))
-        obj = _qty(f.object_at, pos.plant.output_unit, data, ("fingers", i, "object_at"), spath)
+        punit, funit = pos.plant.output_unit, frc.plant.output_unit
+        obj = _qty(f.object_at, punit, data, ("fingers", i, "object_at"), spath)
         if obj <= 0:
             raise SpecError("object_at must be positive (fingers close in the + direction)",
                             position_of(data, ("fingers", i, "object_at"), spath))
-        fingers.append(_Finger(f.name, f, pos, frc, pdes, fdes, pc, fc, obj))
+        ph, rq = seq.phases, seq.requirements
+        app = _qty(ph.approach_to, punit, data, ("phases", "approach_to"), spath)
+        if app <= obj:
+            raise SpecError(f"approach_to ({app:g} {punit}) must lie beyond {f.name}'s object_at "
+                            f"({obj:g} {punit}) so the tip reaches the object",
+                            position_of(data, ("phases", "approach_to"), spath))
+        hold = None if rq.hold_error_max is None else \
+            _qty(rq.hold_error_max, funit, data, ("requirements", "hold_error_max"), spath)
+        fingers.append(_Finger(
+            f.name, f, pos, frc, pdes, fdes, pc, fc, obj, app,
+            _qty(ph.release_to, punit, data, ("phases", "release_to"), spath),
+            _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath),
+            _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath),
+            _qty(ph.unload_force, funit, data, ("phases", "unload_force"), spath), hold))
     return seq, data, fingers
 
 
@@ -132,13 +156,11 @@ def _step(t, y, k0, k1, start, value, rq, label, unit, checks, metrics):
     return sm
 
 
-def _verify_finger(seq, fg: _Finger, tr, data, spath):
+def _verify_finger(seq, fg: _Finger, tr):
     ph, rq = seq.phases, seq.requirements
     t = tr.t
     punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
-    touch = _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath)
-    grasp = _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath)
-    rel_to = _qty(ph.release_to, punit, data, ("phases", "release_to"), spath)
+    touch, grasp, rel_to = fg.touch_force, fg.grasp_force, fg.release_to
     k_app = int(np.searchsorted(t, ph.approach_at - 1e-9))
     k_grasp = int(np.searchsorted(t, ph.grasp_at - 1e-9))
     k_rel = tr.release_k
@@ -157,8 +179,8 @@ def _verify_finger(seq, fg: _Finger, tr, data, spath):
         held = bool(np.all(tr.contact[tr.contact_k:k_rel] == 1))
         checks.append(requirement_check("hold.contact_kept", 0.0 if held else 1.0, 0.0, "lost",
                                         detail="the tip stays in contact from contact to release_at"))
-    if rq.hold_error_max is not None:
-        lim = _qty(rq.hold_error_max, funit, data, ("requirements", "hold_error_max"), spath)
+    if fg.hold_error_max is not None:
+        lim = fg.hold_error_max
         ts = sm.settling_time_s if math.isfinite(sm.settling_time_s) else (t[k_rel] - t[k_grasp])
         k_h = min(k_grasp + int(math.ceil(ts / (t[1] - t[0]))), k_rel - 1)
         err = float(np.max(np.abs(tr.force[k_h:k_rel] - grasp))) if k_h < k_rel else math.inf
@@ -188,8 +210,9 @@ def _verify_finger(seq, fg: _Finger, tr, data, spath):
     metrics["switches"] = jumps
     lo, hi = seq.actuator.min, seq.actuator.max
     upk = float(np.max(np.abs(tr.u)))
-    checks.append(requirement_check("voltage", upk, max(abs(lo), abs(hi)), "V",
-                                    detail=f"applied voltage within [{lo:g}, {hi:g}] V (true saturation)"))
+    inside = bool(np.all(tr.u >= lo) and np.all(tr.u <= hi))
+    checks.append(RequirementResult("voltage", max(abs(lo), abs(hi)), upk, inside, "V", "max", None,
+                                    f"applied voltage within [{lo:g}, {hi:g}] V (true saturation)"))
     metrics["u_max_V"], metrics["u_min_V"] = float(np.max(tr.u)), float(np.min(tr.u))
     return checks, metrics
 
@@ -205,7 +228,7 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
     t0 = time.perf_counter()
     path = Path(path)
     spath = str(path)
-    seq, data, fingers = load_sequence(path, controllers)
+    seq, _, fingers = load_sequence(path, controllers)
     ph = seq.phases
     Ts = fingers[0].position.Ts
     N = int(math.floor(ph.duration / Ts + 1e-9)) + 1
@@ -214,25 +237,16 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
     rows, trajs, messages = [], [], []
     for fg in fingers:
         punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
-        app = _qty(ph.approach_to, punit, data, ("phases", "approach_to"), spath)
-        rel = _qty(ph.release_to, punit, data, ("phases", "release_to"), spath)
-        if app <= fg.object_at:
-            raise SpecError(f"approach_to ({app:g} {punit}) must lie beyond {fg.name}'s object_at "
-                            f"({fg.object_at:g} {punit}) so the tip reaches the object",
-                            position_of(data, ("phases", "approach_to"), spath))
-        r_pos = np.where(t >= ph.approach_at - 1e-12, app, 0.0)
-        r_pos = np.where(t >= ph.release_at - 1e-12, rel, r_pos)
-        touch = _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath)
-        grasp = _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath)
-        r_f = np.where(t >= ph.grasp_at - 1e-12, grasp, touch)
+        r_pos = np.where(t >= ph.approach_at - 1e-12, fg.approach_to, 0.0)
+        r_pos = np.where(t >= ph.release_at - 1e-12, fg.release_to, r_pos)
+        r_f = np.where(t >= ph.grasp_at - 1e-12, fg.grasp_force, fg.touch_force)
         r_f = np.where(t >= ph.release_at - 1e-12, 0.0, r_f)
-        unload = _qty(ph.unload_force, funit, data, ("phases", "unload_force"), spath)
         ts0 = time.perf_counter()
         tr = simulate_finger(t, fg.position.plant_ss(), fg.force.plant_ss(), fg.pos_design.controller,
                              fg.pos_design.anti_windup, fg.force_design.controller, fg.force_design.anti_windup,
-                             fg.object_at, r_pos, r_f, k_rel, (seq.actuator.min, seq.actuator.max), unload)
+                             fg.object_at, r_pos, r_f, k_rel, (seq.actuator.min, seq.actuator.max), fg.unload_force)
         sim_s = time.perf_counter() - ts0
-        checks, metrics = _verify_finger(seq, fg, tr, data, spath)
+        checks, metrics = _verify_finger(seq, fg, tr)
         passed = all(c.passed for c in checks)
         for c in checks:
             if not c.passed:
@@ -272,35 +286,6 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
                 "t": tr.t, "mode": tr.mode, "contact": tr.contact, "r_position": tr.r_position, "position": tr.position,
                 "free_deflection": tr.free_deflection, "r_force": tr.r_force, "force": tr.force, "u": tr.u}))
         write_json_atomic(tmp / "sequence.json", cert)
-        _plot(tmp / "sequence.png", fingers, trajs)
+        sequence_plot(tmp / "sequence.png", [(fg.name, fg.object_at, fg.position.plant.output_unit,
+                                              fg.force.plant.output_unit, tr) for fg, tr in zip(fingers, trajs)])
     return SequenceResult(spath, bool(passed), cert, messages, out)
-
-
-def _plot(path: Path, fingers, trajs) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(3, len(fingers), figsize=(4.2 * len(fingers), 7.5), sharex=True, squeeze=False)
-    for j, (fg, tr) in enumerate(zip(fingers, trajs)):
-        a, b, c = axes[:, j]
-        a.plot(tr.t, tr.r_position, "k--", lw=0.8, label="reference")
-        a.plot(tr.t, tr.position, lw=1.2, label="tip")
-        a.plot(tr.t, tr.free_deflection, lw=0.8, alpha=0.6, label="free deflection")
-        a.axhline(fg.object_at, color="gray", lw=0.6)
-        a.set_title(fg.name)
-        a.set_ylabel(f"position, {fg.position.plant.output_unit}")
-        scale, funit = (1e3, "mN") if fg.force.plant.output_unit == "N" else (1.0, fg.force.plant.output_unit)
-        b.plot(tr.t, tr.r_force * scale, "k--", lw=0.8)
-        b.plot(tr.t, tr.force * scale, lw=1.2)
-        b.set_ylabel(f"force, {funit}")
-        c.plot(tr.t, tr.u, lw=1.0)
-        c.set_ylabel("voltage, V")
-        c.set_xlabel("time, s")
-        for ax in (a, b, c):
-            ax.fill_between(tr.t, 0, 1, where=tr.mode == 1, transform=ax.get_xaxis_transform(), alpha=0.08,
-                            color="tab:orange", lw=0)
-            ax.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

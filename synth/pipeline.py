@@ -24,8 +24,8 @@ from .sim.closedloop import StateSpace
 from .spec.load import load_problem
 from .verify.verifier import Verification, verify
 
-__all__ = ["CompileResult", "SolveOutcome", "compile_spec", "solve_problem", "write_compiled", "verify_uncertainty", "diagnose_reachability", "design_and_verify", "verify_locked",
-           "design_from_certificate", "certificate"]
+__all__ = ["CompileResult", "SolveOutcome", "compile_spec", "solve_problem", "write_compiled", "verify_uncertainty",
+           "diagnose_reachability", "design_and_verify", "verify_locked", "design_from_certificate", "certificate"]
 
 
 @dataclass

@@ -56,7 +56,8 @@ def robustness_report(spec: str | Path, controllers_dir: str | Path = "controlle
     Returns
     -------
     dict
-        Fraction passing, Clopper-Pearson lower bound, worst member, every member's summary.
+        As :func:`synth.verify.montecarlo.uncertainty_report` (members passing, fraction, Clopper-Pearson
+        lower bound, worst member, every member's summary), with ``passed`` true iff every member passes.
     """
     if n < 1 or n > 100_000:
         raise InputError("--samples must be between 1 and 100000")
@@ -76,5 +77,6 @@ def robustness_report(spec: str | Path, controllers_dir: str | Path = "controlle
     summaries = verify_members(problem, {"controller": cert["controller"], "method": cert.get("method", "")},
                                members, executor)
     rep = uncertainty_report(cfg.label, base.name, cfg, summaries)
-    rep.update({"spec": str(spec), "amount": amount, "passed": rep["passed_members"]})
+    # no pass-fraction requirement here: the verdict of a robustness check is "every member passes"
+    rep.update({"spec": str(spec), "passed": rep["passed_members"] == rep["samples"]})
     return rep

@@ -35,7 +35,7 @@ def test_monte_carlo_on_dask_equals_local(cluster):
     with open_executor(jobs=2) as ex:
         pooled = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7, executor=ex)
     assert remote == local == pooled
-    assert 0 < local["passed"] < 60  # a set that separates members, so the equality means something
+    assert 0 < local["passed_members"] < 60  # a set that separates members, so the equality means something
 
 
 def test_batch_compile_on_dask_writes_the_same_certificates(cluster, tmp_path, capsys):

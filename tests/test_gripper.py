@@ -66,3 +66,9 @@ def test_bad_sequence_is_a_located_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "must lie beyond" in err and "bad.yaml:" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_spec_given_to_sequence_says_what_to_run(tmp_path, capsys):
+    code = main(["sequence", "specs/ipmc1-position-pid.yaml", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "is a spec, not a gripper sequence" in err and "synth compile" in err

@@ -16,8 +16,8 @@ def test_parse_perturbation():
 
 def test_report_on_nominal_sized_set_passes_and_large_gain_fails():
     small = robustness_report("specs/ipmc3-position-lqr.yaml", "controllers", "gain", 0.001, 5, 0)
-    assert small["passed"] == 5 and small["fraction_lower_bound"] == pytest.approx(0.05 ** (1 / 5))
+    assert small["passed"] and small["passed_members"] == 5 and small["fraction_lower_bound"] == pytest.approx(0.05 ** (1 / 5))
     big = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.5, 20, 0)
-    assert big["passed"] < 20
+    assert not big["passed"] and big["passed_members"] < 20
     assert big["worst_member"]["failures"]
     assert not big["worst_member"]["passed"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
@@ -45,7 +45,6 @@ class SearchResult:
     evaluations: int
     feasible_evaluations: int
     wall_s: float
-    history: list = field(default_factory=list)
 
 
 def exact_search(evaluate, starts, lo, hi, max_evaluations: int = 300, step=None) -> SearchResult:
@@ -89,5 +88,4 @@ def exact_search(evaluate, starts, lo, hi, max_evaluations: int = 300, step=None
                           "fatol": 1e-5})
     ok = [e for e in evals if e[2]]
     m, x, verified = min(ok or evals, key=lambda e: e[0])
-    return SearchResult(x, float(m), verified, len(evals), len(ok), time.perf_counter() - t0,
-                        [e[0] for e in evals])
+    return SearchResult(x, float(m), verified, len(evals), len(ok), time.perf_counter() - t0)

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InputError
 from .checks import interval_members
 
-__all__ = ["perturbed_plants", "rounding_half_unit"]
+__all__ = ["perturbed_plants", "rounding_half_unit", "member_dc_gain"]
 
 MAX_POLE_RADIUS = 0.9999  # a radius perturbation is clipped below the unit circle
 

@@ -165,3 +165,34 @@ def write_plots(cert: dict, out: Path, plant) -> list[str]:
     _bode_plot(cert, plant, out)
     _nyquist_plot(cert, plant, out)
     return ["step.png", "control.png", "bode.png", "nyquist.png"]
+
+
+def sequence_plot(path: Path, fingers: list) -> None:
+    """Position, force and voltage of every finger of a gripper sequence, force-control spans shaded.
+
+    ``fingers``: (name, object_at, position unit, force unit, FingerTrajectory) per finger.
+    """
+    fig, axes = plt.subplots(3, len(fingers), figsize=(4.2 * len(fingers), 7.5), sharex=True, squeeze=False)
+    for j, (name, object_at, punit, funit, tr) in enumerate(fingers):
+        a, b, c = axes[:, j]
+        a.plot(tr.t, tr.r_position, "k--", lw=0.8, label="reference")
+        a.plot(tr.t, tr.position, lw=1.2, label="tip")
+        a.plot(tr.t, tr.free_deflection, lw=0.8, alpha=0.6, label="free deflection")
+        a.axhline(object_at, color="gray", lw=0.6)
+        a.set_title(name)
+        a.set_ylabel(f"position, {punit}")
+        scale, shown = (1e3, "mN") if funit == "N" else (1.0, funit)
+        b.plot(tr.t, tr.r_force * scale, "k--", lw=0.8)
+        b.plot(tr.t, tr.force * scale, lw=1.2)
+        b.set_ylabel(f"force, {shown}")
+        c.plot(tr.t, tr.u, lw=1.0)
+        c.set_ylabel("voltage, V")
+        c.set_xlabel("time, s")
+        for ax in (a, b, c):
+            ax.fill_between(tr.t, 0, 1, where=tr.mode == 1, transform=ax.get_xaxis_transform(), alpha=0.08,
+                            color="tab:orange", lw=0)
+            ax.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -70,16 +70,20 @@ def bumpless_state(ctrl: StateSpace, w: np.ndarray, u_target: float) -> np.ndarr
     if ctrl.n == 0:
         return np.zeros(0)
     ev, V = np.linalg.eig(ctrl.A)
-    b = np.linalg.solve(V, (B2 @ w).astype(complex))
-    integ = np.abs(ev - 1.0) < 1e-9
-    z = np.where(integ, 0.0, b / np.where(integ, 1.0, 1.0 - ev))
-    x = np.real(V @ z)
+    bw = B2 @ w
+    if np.linalg.cond(V) < 1e10:
+        z = np.linalg.solve(V, bw.astype(complex))
+        integ = np.abs(ev - 1.0) < 1e-9
+        x = np.real(V @ np.where(integ, 0.0, z / np.where(integ, 1.0, 1.0 - ev)))
+        v = np.real(V[:, int(np.flatnonzero(integ)[0])]) if np.any(integ) else None
+    else:  # defective A (repeated modes): least-squares steady state, integrator from the null space of I - A
+        M = np.eye(ctrl.n) - ctrl.A
+        x = np.linalg.lstsq(M, bw, rcond=None)[0]
+        _, sv, Vt = np.linalg.svd(M)
+        v = Vt[-1] if sv[-1] < 1e-9 else None
     miss = u_target - float(C @ x + D2 @ w)
-    if np.any(integ):
-        v = np.real(V[:, int(np.flatnonzero(integ)[0])])
-        cv = float(C @ v)
-        if abs(cv) > 1e-12:
-            return x + v * miss / cv
+    if v is not None and abs(float(C @ v)) > 1e-12:
+        return x + v * miss / float(C @ v)
     cc = float(C @ C)
     return x + C * miss / cc if cc > 0 else x
 

@@ -36,6 +36,9 @@ def load_spec(path: str | Path) -> tuple[Spec, object]:
         With file, line and column of the first problem.
     """
     data = read_yaml(path, SpecError)
+    if isinstance(data, dict) and data.get("kind") == "gripper-sequence":
+        raise SpecError(f"{path} is a gripper sequence, not a spec: run 'synth sequence {path}'",
+                        position_of(data, ("kind",), str(path)))
     spec = validate_document(Spec, data, str(path), SpecError, what="spec")
     return spec, data
 
@@ -90,10 +93,7 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     plant = plants[0]
     unit = plant.output_unit
     for pl, (_, key) in zip(plants[1:], named[1:]):
-        if pl.output_unit != unit or not math.isclose(pl.Ts, plant.Ts):
-            raise SpecError(f"plant {pl.name!r} ({pl.output_unit}, Ts {pl.Ts:g} s) does not match the nominal plant "
-                            f"{plant.name!r} ({unit}, Ts {plant.Ts:g} s): one controller needs one output unit and "
-                            "one sample time", position_of(data, key, spath))
+        _check_compatible(pl, plant, data, key, spath)
     req = spec.requirements
     te = None
     if req.tracking_error_max is not None:
@@ -156,6 +156,14 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     )
 
 
+def _check_compatible(plant, nominal, data, key, spath) -> None:
+    """One controller needs one output unit and one sample time across every plant it is checked on."""
+    if plant.output_unit != nominal.output_unit or not math.isclose(plant.Ts, nominal.Ts):
+        raise SpecError(f"plant {plant.name!r} ({plant.output_unit}, Ts {plant.Ts:g} s) does not match the nominal "
+                        f"plant {nominal.name!r} ({nominal.output_unit}, Ts {nominal.Ts:g} s): one controller needs one "
+                        "output unit and one sample time", position_of(data, key, spath))
+
+
 def _check_designable(plant, data, key, spath) -> None:
     if plant.output_unit == "unknown":
         raise SpecError(f"plant {plant.name!r} has no stated output unit, so the spec's values cannot be checked; "
@@ -179,10 +187,7 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list):
             base = by_name[u.of]
         else:
             base = _plant_for(u.of, data, spath, key + ("of",))
-            if base.output_unit != plants[0].output_unit or not math.isclose(base.Ts, plants[0].Ts):
-                raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} ({base.output_unit}, Ts {base.Ts:g} s)"
-                                f" does not match the nominal plant ({plants[0].output_unit}, Ts {plants[0].Ts:g} s)",
-                                position_of(data, key + ("of",), spath))
+            _check_compatible(base, plants[0], data, key + ("of",), spath)
         if u.perturb == "interval" and base.interval is None:
             raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} has no interval form; name one that "
                             "does with of: (e.g. ipmc-interval)", position_of(data, key + ("perturb",), spath))

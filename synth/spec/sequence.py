@@ -7,6 +7,8 @@ designs nothing: every controller is the committed certificate of a spec.
 """
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, field_validator, model_validator
 
 from .schema import Actuator
@@ -78,7 +80,7 @@ class SequenceRequirements(StrictModel):
 class SequenceSpec(StrictModel):
     """A gripper sequence: fingers run together through approach, touch, grasp, hold and release."""
 
-    kind: str = Field(pattern=r"^gripper-sequence$")
+    kind: Literal["gripper-sequence"]
     description: str | None = None
     fingers: list[FingerEntry] = Field(min_length=1, max_length=10)
     actuator: Actuator

@@ -53,7 +53,9 @@ def _verify_chunk(task) -> list:
 def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
     """Summaries of ``plants`` verified against the controller ``cert_part`` describes, in member order."""
     plants = list(plants)
-    tasks = [(problem.with_plant(problem.plant), cert_part, plants[i:i + CHUNK]) for i in range(0, len(plants), CHUNK)]
+    # ship the nominal problem alone: the members of every set would otherwise travel with each chunk
+    nominal = problem.with_plant(problem.plant)
+    tasks = [(nominal, cert_part, plants[i:i + CHUNK]) for i in range(0, len(plants), CHUNK)]
     mapper = executor.map if executor is not None else map
     out = []
     for chunk in mapper(_verify_chunk, tasks):

@@ -54,3 +54,14 @@ def test_finger_contact_force_and_release_follow_the_model():
     for k, _, _ in tr.switches:
         assert abs(tr.u[k] - tr.u[k - 1]) < 1e-9
     assert tr.retract_k >= k_rel and np.all(tr.mode[tr.retract_k:] == 0)
+
+
+def test_bumpless_state_without_a_diagonal_basis_or_an_integrator():
+    from synth.sim.closedloop import StateSpace
+    jordan = StateSpace(np.array([[0.5, 1.0], [0.0, 0.5]]), np.array([0.0, 1.0]), np.array([1.0, 0.3]), 0.2)
+    integ = StateSpace(np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([0.0, 1.0]), np.array([1.0, 0.0]), 0.0)
+    w = np.array([0.3, 0.1])
+    for ss in (jordan, integ):
+        x = bumpless_state(ss, w, -0.8)
+        _, D2 = two_input(ss)
+        assert float(ss.C @ x + D2 @ w) == pytest.approx(-0.8, abs=1e-12)

@@ -1,0 +1,3 @@
+# expect: is a gripper sequence, not a spec
+kind: gripper-sequence
+fingers: []
