@@ -53,6 +53,10 @@ def test_mpc_on_an_integrating_plant_estimates_an_input_disturbance(compiled):
     cert = json.loads((out / "ctl" / "integrating-third-order-mpc.json").read_text())
     assert cert["controller"]["law"]["disturbance_model"] == "input"
     assert "input disturbance" in cert["controller"]["observer"]
+    # the spec searches the disturbance noise over [1e-12, 1e-6]: the chosen value lies inside and the law uses it
+    wd = cert["controller"]["disturbance_noise"]
+    assert 1e-12 <= wd <= 1e-6
+    assert cert["solver"]["box"]["coordinates"][-1] == "log10 disturbance_noise"
 
 
 def test_an_output_disturbance_on_an_integrating_plant_is_refused_with_the_reason(tmp_path, capsys):

@@ -61,7 +61,9 @@ class MPCConfig(StrictModel):
     horizon: int | list[int] = [25, 50]
     weights: MPCWeights = MPCWeights()
     slew_max: float | None = Field(default=None, gt=0, description="V/s")
-    disturbance_noise: float = Field(default=1e-6, gt=0, description="variance of the disturbance random walk")
+    disturbance_noise: float | tuple[float, float] = Field(
+        default=1e-6, description="variance of the disturbance random walk (relative to measurement_noise); "
+                                  "[low, high] searches it on a log scale with the weights")
     measurement_noise: float = Field(default=1e-6, gt=0, description="variance of the measurement noise")
     disturbance_model: Literal["auto", "output", "input"] = Field(
         default="auto", description="offset-free disturbance the observer estimates: output (a step added to y) or "
@@ -71,6 +73,14 @@ class MPCConfig(StrictModel):
     osqp_max_iter: int = Field(default=4000, ge=10, le=100000)
     engine: EngineOptions = EngineOptions(population=20, generations=20, local_evaluations=120, local_starts=2)
     finalists: int = Field(default=2, ge=1, le=20, description="screened candidates verified with the QP in the loop")
+
+    @model_validator(mode="after")
+    def _noise(self):
+        v = self.disturbance_noise
+        lo, hi = v if isinstance(v, tuple) else (v, v)
+        if not (0 < lo <= hi and math.isfinite(hi)):
+            raise ValueError("disturbance_noise must be a positive number or a range [low, high] with 0 < low <= high")
+        return self
 
     @model_validator(mode="after")
     def _h(self):
@@ -325,8 +335,11 @@ class Prediction:
         self.Dm = np.eye(N) - np.eye(N, k=-1)
 
 
-def mpc_linear_batch(problem: DesignProblem, cfg: "MPCConfig", pred: Prediction, q, rho, sigma):
-    """The unconstrained laws of a batch of weight sets (one horizon) as a ControllerBatch, for screening."""
+def mpc_linear_batch(problem: DesignProblem, cfg: "MPCConfig", pred: Prediction, q, rho, sigma, wd=None):
+    """The unconstrained laws of a batch of weight sets (one horizon) as a ControllerBatch, for screening.
+
+    ``wd``: the disturbance noise of each candidate's observer (default: the spec's fixed value).
+    """
     from .lqr import _dare_batch
     A, B, C, N, n = pred.A, pred.B, pred.C, pred.N, pred.n
     q, rho, sigma = (np.atleast_1d(np.asarray(v, float)) for v in (q, rho, sigma))
@@ -346,15 +359,23 @@ def mpc_linear_batch(problem: DesignProblem, cfg: "MPCConfig", pred: Prediction,
         + 2 * rho * tu * h.sum(axis=1)
     ku = 2 * sigma * h[:, 0]
     dist = disturbance_model(cfg, A)
-    obs = _observer(A, B, C, cfg.disturbance_noise, cfg.measurement_noise, dist)
+    wd = np.full(Bn, fixed_disturbance_noise(cfg)) if wd is None else np.atleast_1d(np.asarray(wd, float))
+    observers = {w: _observer(A, B, C, w, cfg.measurement_noise, dist) for w in np.unique(wd)}
     m = n + 2
     out = [np.zeros((Bn, m, m)), np.zeros((Bn, m)), np.zeros((Bn, m)), np.zeros((Bn, m)), np.zeros(Bn), np.zeros(Bn),
            np.zeros((Bn, m))]
     for i in range(Bn):
-        Ac, B2, Cc, D2, bu = law_state_space(*obs, kx[i], kd[i], ku[i], _kdd(dist, kd[i], ku[i]))
+        Ac, B2, Cc, D2, bu = law_state_space(*observers[wd[i]], kx[i], kd[i], ku[i], _kdd(dist, kd[i], ku[i]))
         out[0][i], out[1][i], out[2][i], out[3][i], out[4][i], out[5][i], out[6][i] = \
             Ac, B2[:, 0], B2[:, 1], Cc, D2[0], D2[1], bu
     return ControllerBatch(*out)
+
+
+def fixed_disturbance_noise(cfg: "MPCConfig") -> float:
+    """The spec's disturbance noise when it is a number (a searched range has no fixed value: a ValueError)."""
+    if isinstance(cfg.disturbance_noise, tuple):
+        raise ValueError("disturbance_noise is searched: pass the candidate's value")
+    return float(cfg.disturbance_noise)
 
 
 def disturbance_model(cfg: "MPCConfig", A) -> str:
@@ -402,12 +423,15 @@ def _plant(problem: DesignProblem):
     return G
 
 
-def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: float, sigma: float) -> Design:
-    """The MPC at horizon N and weights (q, rho, sigma) as a Design whose ``runner`` is the QP law."""
+def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: float, sigma: float,
+               wd: float | None = None) -> Design:
+    """The MPC at horizon N, weights (q, rho, sigma) and disturbance noise ``wd`` (default: the spec's) as a Design
+    whose ``runner`` is the QP law."""
     G = _plant(problem)
+    wd = fixed_disturbance_noise(cfg) if wd is None else float(wd)
     dist = disturbance_model(cfg, G.A)
     ctrl = MPCController(G.A, G.B, G.C, problem.Ts, problem.u_min, problem.u_max, N, q, rho, sigma, cfg.slew_max,
-                         cfg.disturbance_noise, cfg.measurement_noise, cfg.osqp_max_iter, dist)
+                         wd, cfg.measurement_noise, cfg.osqp_max_iter, dist)
     lin = ctrl.linear_equivalent()
     import control as ct  # minreal of the feedback path for the certificate's num/den
     sys_y = ct.ss(lin.A, lin.B[:, 1:2], lin.C.reshape(1, -1), lin.D[1], problem.Ts)
@@ -415,7 +439,7 @@ def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: fl
     params = {"horizon": N, "horizon_s": N * problem.Ts, "q": q, "rho": rho, "sigma": sigma,
               "slew_max_V_per_s": cfg.slew_max, "solver": "osqp", "osqp_settings": ctrl.law()["solver"],
               "observer": f"steady-state Kalman filter on [x; d], current form, {dist} disturbance",
-              "disturbance_noise": cfg.disturbance_noise, "measurement_noise": cfg.measurement_noise,
+              "disturbance_noise": wd, "measurement_noise": cfg.measurement_noise,
               "terminal_cost": "DARE", "solve_time_budget_ms": cfg.solve_time_budget_ms, "law": ctrl.law()}
     return Design("mpc", params, lin, np.zeros(lin.n), -np.asarray(tf_y.num[0][0], float),
                   np.asarray(tf_y.den[0][0], float), {}, "search", runner=ctrl)
@@ -424,13 +448,14 @@ def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: fl
 def rebuild(problem: DesignProblem, entry: dict) -> Design:
     """The MPC a certificate's controller entry describes (horizon, weights; the settings of the spec)."""
     return mpc_design(problem, problem.controller, int(entry["horizon"]), float(entry["q"]), float(entry["rho"]),
-                      float(entry["sigma"]))
+                      float(entry["sigma"]), float(entry["disturbance_noise"]))
 
 
-def observer_saturated_mode(cfg: "MPCConfig", G) -> dict:
+def observer_saturated_mode(cfg: "MPCConfig", G, wd: float | None = None) -> dict:
     """The observer while the voltage is clamped: it is driven by the applied voltage, so its error evolves by
     Aa (I - M Ca) whatever the limits do; sound when that matrix is Schur with no negative real eigenvalue."""
-    Aa, _, Ca, M = _observer(G.A, G.B, G.C, cfg.disturbance_noise, cfg.measurement_noise, disturbance_model(cfg, G.A))
+    wd = fixed_disturbance_noise(cfg) if wd is None else wd
+    Aa, _, Ca, M = _observer(G.A, G.B, G.C, wd, cfg.measurement_noise, disturbance_model(cfg, G.A))
     ev = np.linalg.eigvals(Aa @ (np.eye(Aa.shape[0]) - np.outer(M, Ca)))
     neg = [float(e.real) for e in ev if abs(e.imag) < 1e-12 and e.real < -1e-12]
     rho = float(np.max(np.abs(ev)))
@@ -455,9 +480,14 @@ def _mpc_space(cfg: "MPCConfig"):
     hi = np.array([len(hs) - 0.5, qs[1], rs[1], ss[1]])
     if len(hs) == 1:
         lo[0] = hi[0] = 0.0
+    names = ["horizon index", "log10 q", "log10 rho", "log10 sigma"]
+    if isinstance(cfg.disturbance_noise, tuple):  # a fifth coordinate only when searched (fixed boxes stay as they were)
+        lo = np.append(lo, math.log10(cfg.disturbance_noise[0]))
+        hi = np.append(hi, math.log10(cfg.disturbance_noise[1]))
+        names.append("log10 disturbance_noise")
     fixed_zero = ~np.isfinite(lo)
     lo[fixed_zero] = hi[fixed_zero] = 0.0  # a weight fixed at 0 (sigma: 0): coordinate unused
-    return hs, ["horizon index", "log10 q", "log10 rho", "log10 sigma"], lo, hi, fixed_zero
+    return hs, names, lo, hi, fixed_zero
 
 
 def mpc_space(cfg: "MPCConfig"):
@@ -478,17 +508,20 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
     hs, names, lo, hi, zero = _mpc_space(cfg)
     preds = {N: Prediction(G.A, G.B, G.C, N) for N in hs}
 
+    searched_wd = len(names) > 4
+
     def weights(X):
         k = np.clip(np.rint(X[:, 0]).astype(int), 0, len(hs) - 1)
         q, rho, sg = (np.where(zero[j], 0.0, 10.0 ** X[:, j]) for j in (1, 2, 3))
-        return k, q, rho, sg
+        wd = 10.0 ** X[:, 4] if searched_wd else np.full(len(X), fixed_disturbance_noise(cfg))
+        return k, q, rho, sg, wd
 
     def batch_of(X):
-        k, q, rho, sg = weights(X)
+        k, q, rho, sg, wd = weights(X)
         parts = [None] * len(X)
         for j in np.unique(k):
             idx = np.flatnonzero(k == j)
-            b = mpc_linear_batch(problem, cfg, preds[hs[j]], q[idx], rho[idx], sg[idx])
+            b = mpc_linear_batch(problem, cfg, preds[hs[j]], q[idx], rho[idx], sg[idx], wd[idx])
             for t, i in enumerate(idx):
                 parts[i] = tuple(a[t] for a in (b.A, b.Br, b.By, b.C, b.Dr, b.Dy, b.Baw))
         arrays = [np.stack([p[c] for p in parts]) for c in range(7)]
@@ -496,7 +529,6 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
 
     res, settings = run_engine(problem, names, lo, hi, batch_of, cfg.engine)
     designs, seen = [], []
-    sat = observer_saturated_mode(cfg, G)
     for m_, x_ in [(res.merit, res.x)] + list(res.archive_best[1:]):
         if len(designs) >= cfg.finalists:
             break
@@ -504,8 +536,9 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
         if eff in seen:
             continue
         seen.append(eff)
-        k, q, rho, sg = (v[0] for v in weights(x_[None, :]))
-        d = mpc_design(problem, cfg, hs[int(k)], float(q), float(rho), float(sg))
+        k, q, rho, sg, wd = (v[0] for v in weights(x_[None, :]))
+        d = mpc_design(problem, cfg, hs[int(k)], float(q), float(rho), float(sg), float(wd))
+        sat = observer_saturated_mode(cfg, G, float(wd))
         solver = engine_report(res, settings, names, lo, hi, x_, m_, problem,
                                screening="unconstrained law with the voltage clipped, in the kernel")
         designs.append(Design(d.family, dict(d.parameters, **sat), d.controller, d.anti_windup, d.num, d.den, solver,

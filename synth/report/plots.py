@@ -150,7 +150,8 @@ def _bode_plot(cert, plant, out: Path):
     a1.set_ylabel("|L| (dB)")
     a2.set_ylabel("phase of L (deg)")
     a2.set_xlabel("frequency (Hz)")
-    a1.legend(fontsize=7)
+    if plant.band_hz is not None:  # the band is the only labelled artist: no band, no legend
+        a1.legend(fontsize=7)
     a1.set_title("loop L = C G: every gain crossover marked (red: outside the identified band)", fontsize=9)
     fig.subplots_adjust(left=0.11, right=0.97, top=0.94, bottom=0.09, hspace=0.12)
     return _png(fig)

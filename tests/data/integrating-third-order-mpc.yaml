@@ -4,7 +4,7 @@ controller:
   family: mpc
   horizon: [25, 50]
   weights: {q: 1, rho: [1e-6, 1e-1], sigma: [1e-4, 1]}
-  disturbance_noise: 1e-10     # a slow input-disturbance estimate: with 1e-6 the loop kept PM 31 deg, Ms 2.5
+  disturbance_noise: [1e-12, 1e-6]   # searched with the weights: with 1e-6 fixed the loop kept PM 31 deg, Ms 2.5
   # disturbance_model: auto    # input here (the plant integrates: an output disturbance is not observable)
 actuator: {min: -10 V, max: 10 V}
 requirements:
