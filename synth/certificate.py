@@ -78,6 +78,8 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
             "poles (closed_loop_stable) and the verified scenarios with the voltage limits as simulated; while the "
             "voltage is saturated the loop is open, so an unstable plant is stabilised only locally (from states "
             "like those of the scenarios) and no claim is made beyond them")
+    if problem.unit_assumption is not None:
+        cert["output_unit_assumption"] = problem.unit_assumption
     timing = {}
     if design is not None:
         cert["controller"] = controller_entry(problem, design)
@@ -110,6 +112,8 @@ def _plant_table(problem: DesignProblem) -> list:
             row["open_loop"] = p.open_loop
         if p.input_delay_samples:
             row["input_delay_samples"] = p.input_delay_samples  # included in num/den as z^-N
+        if p.output_unit_assumed:
+            row["output_unit_assumed"] = True
         rows.append(row)
     for p in problem.design_members:
         rows.append({"name": p.name, "role": "design_sample", "num": [float(v) for v in p.num],
@@ -176,6 +180,7 @@ class PlantRow(_Model):
     den: list[float]
     open_loop: Literal["integrating", "unstable"] | None = None
     input_delay_samples: int | None = Field(default=None, ge=1)
+    output_unit_assumed: bool | None = None
 
 
 class Actuator(_Model):
@@ -276,6 +281,7 @@ class Certificate(_Model):
     actuator: Actuator
     objective: str
     stability_scope: str | None = None
+    output_unit_assumption: dict[str, Any] | None = None
     controller: ControllerEntry | None = None
     method: str | None = None
     verification: VerificationEntry | None = None

@@ -48,7 +48,8 @@ def cmd_plants(args) -> int:
         for p in plants:
             out.append({
                 "name": p.name, "description": p.description, "quantity": p.quantity, "Ts": p.Ts,
-                "input_unit": p.input_unit, "output_unit": p.output_unit, "form_used": p.form_used,
+                "input_unit": p.input_unit, "output_unit": p.output_unit,
+                "output_unit_assumed": p.output_unit_assumed, "form_used": p.form_used,
                 "use_reason": p.use_reason,
                 "num": [float(v) for v in p.num], "den": [float(v) for v in p.den],
                 "poles": [[float(z.real), float(z.imag)] for z in p.poles()],
@@ -64,10 +65,11 @@ def cmd_plants(args) -> int:
         print(dumps(out))
         return 0
     for p in plants:
-        print(f"{p.name:24s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "
+        print(f"{p.name:30s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "
               f"DC {p.dc_gain:.4g}  band {_band(p)}  form {p.form_used}"
               + (f"  open loop {p.open_loop}" if p.open_loop != "stable" else "")
-              + (f"  delay {p.input_delay_samples} samples" if p.input_delay_samples else ""))
+              + (f"  delay {p.input_delay_samples} samples" if p.input_delay_samples else "")
+              + (f"  output unit {p.output_unit} ASSUMED (see its notes)" if p.output_unit_assumed else ""))
         if args.name:
             print(f"  {p.description}\n  source: {p.provenance}\n  uses {p.form_used!r}: {p.use_reason}")
             for n in p.notes:
@@ -237,6 +239,10 @@ def cmd_compile(args) -> int:
               f"{_fmt(summ['phase_margin_deg_worst'])} deg, |u| <= {_fmt(summ['u_peak_V'])} V, solve {solve_s:.2f} s")
         for m in res.messages:
             print(f"  {'diagnosis' if res.expected_infeasible_ok else 'not met'}: {m}")
+        ua = c.get("output_unit_assumption")
+        if ua:
+            dep = "; ".join(f"{d['scenario']}: {d['verdicts']}" for d in ua["depends"]) or "no verdict"
+            print(f"  assumption: {ua['statement']}; resting on it: {dep}")
         comp = c.get("comparison")
         if comp:
             pub = comp["published"]
@@ -347,10 +353,16 @@ def cmd_sequence(args) -> int:
         for fr in res.certificate["fingers"]:
             m = fr["metrics"]
             jumps = max((s["voltage_jump_V"] for s in m["switches"]), default=0.0)
+            u_abs = max(abs(m['u_max_V']), abs(m['u_min_V']))
+            if res.certificate.get("kind") == "position-sequence":  # no contact, no switches: the steps and the hold
+                print(f"  {fr['name']}: grasp settling {_fmt(m['grasp']['settling_time_s'])} s, hold error "
+                      f"{_fmt(m.get('hold_error_max'))} {fr['position_unit']}, holding {_fmt(m.get('u_hold_V'))} V, release settling "
+                      f"{_fmt(m['release']['settling_time_s'])} s, |u| <= {u_abs:.3g} V")
+                continue
             print(f"  {fr['name']}: contact at {_fmt(m['contact_time_s'])} s, touch settling "
                   f"{_fmt(m.get('touch', {}).get('settling_time_s'))} s, grasp settling "
                   f"{_fmt(m['grasp']['settling_time_s'])} s, release settling {_fmt(m['release']['settling_time_s'])} s,"
-                  f" largest switch jump {jumps:.3g} V, |u| <= {max(abs(m['u_max_V']), abs(m['u_min_V'])):.3g} V")
+                  f" largest switch jump {jumps:.3g} V, |u| <= {u_abs:.3g} V")
         for m in res.messages:
             print(f"  not met: {m}")
         print(f"  wrote {res.out_dir}/sequence.json")

@@ -6,6 +6,13 @@ finger with the two-mode model of :mod:`synth.sim.hybrid`, checks every phase's
 requirements by their definitions (STEPSPECS on the force and position steps, contact
 timing, hold error, voltage, the voltage jump at each switch) and writes
 ``<out>/<stem>/sequence.json``, one CSV per finger and a plot per finger.
+
+A ``kind: position-sequence`` file is the position-only pick-hold-drop of Fig. 6-14 (fingers
+without a force model, e.g. the spoon-tipped ones of Section 6.3): each finger's committed
+position controller runs alone on its nominal plant, the reference zero, then at ``grasp_at``
+the position the finger's model holds at a steady ``grasp_hold_voltage``, then at
+``release_at`` the position it holds at ``release_hold_voltage`` (zero by default); the
+initial regulation, the grasp step, the hold and the release step are checked per finger.
 """
 from __future__ import annotations
 
@@ -14,23 +21,28 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from . import __version__
 from .analysis.stepinfo import step_metrics
 from .errors import SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
-from .report.plots import sequence_plot
+from .report.plots import plt, sequence_plot  # plt: matplotlib (Agg) as the other plots
+from .quantities import Percent, Seconds, Volts
+from .sim.closedloop import simulate
 from .sim.hybrid import simulate_finger
 from .spec.load import load_problem
-from .spec.sequence import SequenceSpec
-from .strict import validate_document
+from .spec.schema import Actuator
+from .spec.sequence import SequenceSpec, StepRequirements
+from .strict import StrictModel, validate_document
 from .yamlio import position_of, read_yaml
 from .units import UnitError, parse_quantity
 from .verify.verifier import requirement_check
 
-__all__ = ["SequenceResult", "load_sequence", "run_sequence"]
+__all__ = ["SequenceResult", "PositionSequenceSpec", "load_sequence", "run_sequence"]
 
 
 @dataclass
@@ -102,6 +114,8 @@ def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
     if isinstance(data, dict) and "kind" not in data and "controller" in data:
         raise SpecError(f"{path} is a spec, not a gripper sequence (kind: gripper-sequence): run 'synth compile {path}'",
                         position_of(data, ("controller",), spath))
+    if isinstance(data, dict) and data.get("kind") == "position-sequence":
+        return _load_position_sequence(spath, data, Path(controllers))
     seq = validate_document(SequenceSpec, data, spath, SpecError, what="sequence")
     fingers = []
     Ts = None
@@ -226,6 +240,8 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
     path = Path(path)
     spath = str(path)
     seq, _, fingers = load_sequence(path, controllers)
+    if isinstance(seq, PositionSequenceSpec):
+        return _run_position_sequence(path, seq, fingers, out_dir, t0, log)
     ph = seq.phases
     Ts = fingers[0].position.Ts
     N = int(math.floor(ph.duration / Ts + 1e-9)) + 1
@@ -285,4 +301,221 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
         write_json_atomic(tmp / "sequence.json", cert)
         sequence_plot(tmp / "sequence.png", [(fg.name, fg.object_at, fg.position.plant.output_unit,
                                               fg.force.plant.output_unit, tr) for fg, tr in zip(fingers, trajs)])
+    return SequenceResult(spath, bool(passed), cert, messages, out)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Position-only pick-hold-drop (Fig. 6-14): kind: position-sequence
+# ---------------------------------------------------------------------------------------------------
+class PositionStepRequirements(StepRequirements):
+    """STEPSPECS requirements of one position step, and the move the wrong way first."""
+
+    undershoot_max: Percent | None = None
+
+
+class PositionFinger(StrictModel):
+    """One finger: the spec whose committed position controller (and nominal plant) it runs."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=40)
+    position_spec: str
+
+
+class PositionPhases(StrictModel):
+    """Timing and step sizes; every step is the position a finger's model holds at a steady voltage.
+
+    Before ``grasp_at`` the reference is zero (the initial regulation); from ``grasp_at`` it is
+    DC gain x ``grasp_hold_voltage``, from ``release_at`` DC gain x ``release_hold_voltage``.
+    """
+
+    grasp_at: Seconds
+    grasp_hold_voltage: Volts
+    release_at: Seconds
+    release_hold_voltage: Volts = 0.0
+    duration: Seconds
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not 0 < self.grasp_at < self.release_at < self.duration:
+            raise ValueError("phases must satisfy 0 < grasp_at < release_at < duration")
+        if self.duration > 600:
+            raise ValueError("duration must be at most 600 s")
+        if self.grasp_hold_voltage == 0 or self.grasp_hold_voltage == self.release_hold_voltage:
+            raise ValueError("grasp_hold_voltage must differ from zero and from release_hold_voltage (a step)")
+        return self
+
+
+class PositionSequenceRequirements(StrictModel):
+    """What every finger must do in every phase; error limits in % of the grasp step."""
+
+    initial_error_max: Percent | None = None  # max |y| before grasp_at
+    grasp: PositionStepRequirements = PositionStepRequirements()    # step 0 -> grasp level at grasp_at
+    hold_error_max: Percent | None = None     # max |y - grasp level| from the grasp step's settling to release_at
+    release: PositionStepRequirements = PositionStepRequirements()  # step grasp level -> release level
+
+
+class PositionSequenceSpec(StrictModel):
+    """A position-only pick-hold-drop: each finger's committed position controller, no contact model."""
+
+    kind: Literal["position-sequence"]
+    description: str | None = None
+    assumptions: list[str] = Field(default_factory=list)  # stated in the file, copied into the certificate
+    fingers: list[PositionFinger] = Field(min_length=1, max_length=10)
+    actuator: Actuator
+    phases: PositionPhases
+    requirements: PositionSequenceRequirements
+
+    @model_validator(mode="after")
+    def _check(self):
+        names = [f.name for f in self.fingers]
+        if len(set(names)) != len(names):
+            raise ValueError("finger names must be unique")
+        for v in (self.phases.grasp_hold_voltage, self.phases.release_hold_voltage):
+            if not self.actuator.min < v < self.actuator.max:
+                raise ValueError(f"a hold voltage of {v:g} V is not strictly inside the actuator limits")
+        return self
+
+
+@dataclass
+class _PositionFinger:
+    name: str
+    position: object  # DesignProblem of the position spec
+    design: object
+    cert: str
+    dc_gain: float     # output unit per V, of the nominal plant
+    grasp_to: float    # output unit
+    release_to: float  # output unit
+
+
+def _load_position_sequence(spath: str, data, controllers: Path):
+    seq = validate_document(PositionSequenceSpec, data, spath, SpecError, what="sequence")
+    fingers, Ts = [], None
+    for i, f in enumerate(seq.fingers):
+        key = ("fingers", i, "position_spec")
+        pos, des, lock = _design_for(f.position_spec, controllers, data, key, spath)
+        if Ts is None:
+            Ts = pos.Ts
+        if not math.isclose(pos.Ts, Ts):
+            raise SpecError(f"{f.name}: {pos.plant.name} has Ts {pos.Ts:g} s, the others {Ts:g} s",
+                            position_of(data, key, spath))
+        k = float(pos.plant.dc_gain)
+        if not math.isfinite(k) or k == 0:
+            raise SpecError(f"{f.name}: plant {pos.plant.name} has no finite nonzero DC gain, so no position is "
+                            "held at a steady voltage", position_of(data, key, spath))
+        fingers.append(_PositionFinger(f.name, pos, des, lock, k, k * seq.phases.grasp_hold_voltage,
+                                       k * seq.phases.release_hold_voltage))
+    return seq, data, fingers
+
+
+def _verify_position_finger(seq, fg: _PositionFinger, tr):
+    ph, rq = seq.phases, seq.requirements
+    t, y, u = tr.t, tr.y, tr.u
+    unit = fg.position.plant.output_unit
+    N = len(t)
+    k_g = int(np.searchsorted(t, ph.grasp_at - 1e-9))
+    k_r = int(np.searchsorted(t, ph.release_at - 1e-9))
+    step = abs(fg.grasp_to)
+    checks, metrics = [], {}
+    metrics["initial_error_max"] = float(np.max(np.abs(y[:k_g])))
+    metrics["initial_u_max_V"] = float(np.max(np.abs(u[:k_g])))
+    if rq.initial_error_max is not None:
+        checks.append(requirement_check("initialise.position_error", 100.0 * metrics["initial_error_max"] / step,
+                                        rq.initial_error_max, "%",
+                                        detail=f"max |y| before grasp_at ({ph.grasp_at:g} s), % of the grasp step"))
+    for label, k0, k1, start, value, srq in (("grasp", k_g, k_r, 0.0, fg.grasp_to, rq.grasp),
+                                             ("release", k_r, N, fg.grasp_to, fg.release_to, rq.release)):
+        sm = _step(t, y, k0, k1, start, value, srq, label, unit, checks, metrics)
+        metrics[label]["undershoot_pct"] = sm.undershoot_pct
+        if srq.undershoot_max is not None:
+            checks.append(requirement_check(f"{label}.undershoot", sm.undershoot_pct, srq.undershoot_max, "%",
+                                            detail=f"{label}: {start:g} -> {value:g} {unit} at {t[k0]:g} s"))
+        if label == "grasp":
+            ts = sm.settling_time_s if math.isfinite(sm.settling_time_s) else (t[k_r] - t[k_g])
+            k_h = min(k_g + int(math.ceil(ts / (t[1] - t[0]))), k_r - 1)
+            err = float(np.max(np.abs(y[k_h:k_r] - fg.grasp_to)))
+            metrics["hold_from_s"] = float(t[k_h])
+            metrics["hold_error_max"] = err
+            metrics["u_hold_V"] = float(u[k_r - 1])
+            if rq.hold_error_max is not None:
+                checks.append(requirement_check("hold.position_error", 100.0 * err / step, rq.hold_error_max, "%",
+                                                detail="max |y - grasp level| from the grasp step's settling to "
+                                                       "release_at, % of the grasp step"))
+    # what the cli's summary line reads: no contact and no controller switch in a position-only sequence
+    metrics["contact_time_s"] = None
+    metrics["switches"] = []
+    lo, hi = seq.actuator.min, seq.actuator.max
+    metrics["u_max_V"], metrics["u_min_V"] = float(np.max(u)), float(np.min(u))
+    metrics["saturated_time_s"] = float(np.sum((u <= lo) | (u >= hi))) * float(t[1] - t[0])
+    return checks, metrics
+
+
+def _position_sequence_plot(path: Path, seq, fingers, trajs) -> None:
+    """Reference, tip position and voltage of every finger; the hold (grasp_at to release_at) shaded."""
+    fig, axes = plt.subplots(2, len(fingers), figsize=(4.2 * len(fingers), 5.5), sharex=True, squeeze=False)
+    for j, (fg, tr) in enumerate(zip(fingers, trajs)):
+        a, b = axes[:, j]
+        a.plot(tr.t, tr.r, "k--", lw=0.8, label="reference")
+        a.plot(tr.t, tr.y, lw=1.2, label="tip")
+        a.set_title(f"{fg.name} ({fg.position.plant.name})", fontsize=9)
+        a.set_ylabel(f"position, {fg.position.plant.output_unit}")
+        b.plot(tr.t, tr.u, lw=1.0)
+        b.set_ylabel("voltage, V")
+        b.set_xlabel("time, s")
+        for ax in (a, b):
+            ax.axvspan(seq.phases.grasp_at, seq.phases.release_at, alpha=0.08, color="tab:orange", lw=0)
+            ax.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _run_position_sequence(path: Path, seq, fingers, out_dir, t0: float, log) -> SequenceResult:
+    spath = str(path)
+    ph = seq.phases
+    Ts = fingers[0].position.Ts
+    N = int(math.floor(ph.duration / Ts + 1e-9)) + 1
+    t = np.arange(N) * Ts
+    rows, trajs, messages = [], [], []
+    for fg in fingers:
+        unit = fg.position.plant.output_unit
+        r = np.where(t >= ph.grasp_at - 1e-9, fg.grasp_to, 0.0)
+        r = np.where(t >= ph.release_at - 1e-9, fg.release_to, r)
+        ts0 = time.perf_counter()
+        tr = simulate(fg.position.plant_ss(), fg.design.controller, t, r, u_limits=(seq.actuator.min, seq.actuator.max),
+                      anti_windup=fg.design.anti_windup)
+        sim_s = time.perf_counter() - ts0
+        checks, metrics = _verify_position_finger(seq, fg, tr)
+        passed = all(c.passed for c in checks)
+        for c in checks:
+            if not c.passed:
+                messages.append(f"{fg.name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
+        log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; grasp {fg.grasp_to:.4g} {unit} "
+            f"({ph.grasp_hold_voltage:g} V x {fg.dc_gain:.4g} {unit}/V), simulated in {sim_s * 1e3:.1f} ms")
+        rows.append({"name": fg.name, "passed": passed, "position_unit": unit, "position_plant": fg.position.plant.name,
+                     "position_controller": fg.cert,
+                     "position_plant_model": {"num": fg.position.plant.num.tolist(),
+                                              "den": fg.position.plant.den.tolist()},
+                     "dc_gain": fg.dc_gain, "grasp_to": fg.grasp_to, "release_to": fg.release_to,
+                     "csv": f"{fg.name}.csv", "metrics": metrics, "requirements": [c.to_dict() for c in checks],
+                     "simulation_ms": sim_s * 1e3})
+        trajs.append(tr)
+    passed = all(r["passed"] for r in rows)
+    cert = {"synth_version": __version__, "kind": "position-sequence", "sequence": spath,
+            "sequence_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "passed": bool(passed),
+            "Ts": Ts, "duration_s": ph.duration, "actuator": {"min_V": seq.actuator.min, "max_V": seq.actuator.max},
+            "phases": {"grasp_at_s": ph.grasp_at, "grasp_hold_voltage_V": ph.grasp_hold_voltage,
+                       "release_at_s": ph.release_at, "release_hold_voltage_V": ph.release_hold_voltage},
+            "assumptions": list(seq.assumptions),
+            "model": "each finger alone: its committed position controller on the nominal plant of its spec, true "
+                     "saturation and back-calculation (synth.sim.closedloop); reference 0 before grasp_at, DC gain x "
+                     "grasp_hold_voltage from grasp_at, DC gain x release_hold_voltage from release_at; no contact "
+                     "or force model",
+            "gripper_requirements": [], "fingers": rows, "wall_s": time.perf_counter() - t0}
+    out = Path(out_dir) / path.stem
+    with staged_directory(out) as tmp:
+        for fg, tr in zip(fingers, trajs):
+            write_text_atomic(tmp / f"{fg.name}.csv", csv_text({"t": tr.t, "r_position": tr.r, "position": tr.y,
+                                                                "u": tr.u, "u_cmd": tr.u_cmd}))
+        write_json_atomic(tmp / "sequence.json", cert)
+        _position_sequence_plot(tmp / "sequence.png", seq, fingers, trajs)
     return SequenceResult(spath, bool(passed), cert, messages, out)

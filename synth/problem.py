@@ -85,6 +85,7 @@ class DesignProblem:
     plants: tuple = ()          # every plant the spec names, nominal first (empty: the nominal alone)
     design_members: tuple = ()  # sampled members of uncertainty sets that join synthesis
     uncertainty: tuple = ()     # UncertaintySample per uncertainty set, verified after synthesis
+    unit_assumption: dict | None = None  # an assumed output unit and the verdicts that rest on it (spec.load)
     # requirements a proof of infeasibility entails, (scenario, plant, step or None, requirement), and steps to or
     # from an unreachable level, (scenario, plant, step): set by the pipeline from synth.diagnosis before synthesis
     excused: frozenset = frozenset()

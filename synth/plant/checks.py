@@ -68,9 +68,13 @@ def run_checks(plant: Plant) -> list[Finding]:
                            if np.isfinite(dz) else f"{plant.form_used!r} and {name!r} have different numbers of zeros", dz))
         d1, d2 = _dc(used), _dc(G)
         ratio = d2 / d1 if d1 != 0 else float("inf")
+        if not np.isfinite(ratio):  # one form integrates (a pole at z = 1): there is no finite ratio to print
+            text = f"DC gain of {name!r} is {d2:.4g}, that of {plant.form_used!r} {d1:.4g}: no finite ratio"
+        else:
+            text = f"DC gain of {name!r} is {ratio:.4g} times that of {plant.form_used!r}"
         out.append(Finding(f"dc_gain_ratio[{name}/{plant.form_used}]",
-                           "info" if abs(np.log10(abs(ratio))) < 0.02 else "warning",
-                           f"DC gain of {name!r} is {ratio:.4g} times that of {plant.form_used!r}", ratio))
+                           "info" if np.isfinite(ratio) and abs(np.log10(abs(ratio))) < 0.02 else "warning", text,
+                           ratio))
         if lo is None:
             continue  # no identified band stated: nothing to compare inside it
         f = np.logspace(np.log10(max(lo, 1e-4)), np.log10(hi), 200)

@@ -169,7 +169,7 @@ def load_plant(path_or_name: str | Path, directory: Path | None = None) -> Plant
         name=pf.name, description=pf.description, quantity=pf.quantity, input_unit=pf.input_unit,
         output_unit=pf.output_unit, Ts=pf.sample_time,
         band_hz=tuple(pf.identified_band_hz) if pf.identified_band_hz is not None else None,
-        open_loop=pf.open_loop, input_delay_samples=delay,
+        open_loop=pf.open_loop, input_delay_samples=delay, output_unit_assumed=pf.output_unit_assumed,
         form_used=pf.use, use_reason=pf.use_reason, provenance=pf.provenance, notes=tuple(pf.notes),
         source=src, path=spath, sha256=hashlib.sha256(raw).hexdigest(), tf=G, forms=forms,
         interval=interval,

@@ -78,6 +78,8 @@ class Plant:
         What the plant file declares the open loop to be.
     input_delay_samples : int
         Dead time at the input included in ``tf`` (z^-N), samples.
+    output_unit_assumed : bool
+        The source does not state the output unit; ``output_unit`` is an assumption.
     forms : dict
         Every published form as a discrete transfer function, keyed by form name.
     checks : list of Finding
@@ -104,6 +106,7 @@ class Plant:
     interval: tuple | None = None  # (num boxes, den boxes, method, delay samples) of a continuous interval model
     open_loop: str = "stable"
     input_delay_samples: int = 0
+    output_unit_assumed: bool = False
 
     @property
     def num(self) -> np.ndarray:

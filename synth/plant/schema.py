@@ -130,6 +130,7 @@ class PlantFile(StrictModel):
     the unit circle is then an error, as it usually means a misprinted coefficient),
     ``integrating`` (poles at z = 1 allowed, none outside) or ``unstable`` (poles outside the
     unit circle allowed). ``input_delay`` adds whole samples of dead time, z^-N, to every form.
+    ``output_unit_assumed`` marks an output unit the source does not state.
     """
 
     name: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]*$")
@@ -137,6 +138,9 @@ class PlantFile(StrictModel):
     quantity: Literal["position", "force"]
     input_unit: Literal["V"]
     output_unit: str
+    output_unit_assumed: bool = Field(
+        default=False, description="true when the source does not state the output unit and output_unit is an "
+                                   "assumption (say why in notes); certificates then name every verdict that depends on it")
     sample_time: float
     identified_band_hz: tuple[float, float] | None = None
     open_loop: Literal["stable", "integrating", "unstable"] = "stable"

@@ -13,7 +13,7 @@ from ..problem import DesignProblem, ResolvedRequirements, ScenarioData, Uncerta
 from ..requirements import SCENARIO_FIELDS
 from ..sim.reference import ReferenceEvent as SimEvent
 from ..sim.reference import reference_signal, step_windows
-from ..units import UnitError, parse_quantity
+from ..units import _QTY, UnitError, parse_quantity
 from .schema import MAX_SAMPLES_TOTAL, Spec
 from ..strict import validate_document
 from ..yamlio import position_of, read_yaml
@@ -67,6 +67,12 @@ def _plant_for(name: str, data, spath: str, key: tuple = ("plant",)):
         if exc.location is None:
             raise SpecError(exc.message, loc) from None
         raise
+
+
+def _with_unit(value) -> bool:
+    """True when a spec value names its unit ("0.8 mm"): its meaning then rests on the plant's output unit."""
+    m = _QTY.match(value) if isinstance(value, str) else None
+    return bool(m and m.group(2))
 
 
 def _out(value, unit: str, data, loc, spath) -> float:
@@ -153,13 +159,49 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
                                       events=tuple(evs)))
     uncertainty, design_members = _uncertainty(spec, data, spath, plants)
     raw = Path(path).read_bytes()
+    assumed = [p.name for p in plants if p.output_unit_assumed]
+    unit_assumption = _unit_assumption(spec, assumed, unit) if assumed else None
     return DesignProblem(
         spec_path=spath, spec_sha256=hashlib.sha256(raw).hexdigest(), spec=spec, plant=plant,
         u_min=spec.actuator.min, u_max=spec.actuator.max, requirements=glob, scenarios=tuple(scenarios),
         objective=spec.objective, controller=spec.controller, compare_with=spec.compare_with,
         expect_infeasible=tuple(spec.expect_infeasible),
         plants=tuple(plants), design_members=tuple(design_members), uncertainty=tuple(uncertainty),
+        unit_assumption=unit_assumption,
     )
+
+
+def _unit_assumption(spec: Spec, plants: list, unit: str) -> dict:
+    """Which verdicts rest on an assumed output unit: those of every value the spec writes with that unit.
+
+    A bare number is in the plant's output unit whatever that unit is, so the simulated loop does not
+    depend on the assumption; a value written as "0.8 mm" means 0.8 mm only if the model's output
+    really is in mm. A scenario whose reference, disturbance or noise names the unit therefore has
+    every verdict resting on it (through the saturation, voltages and step metrics too); a tracking
+    error limit that names it, the tracking-error verdicts it sets.
+    """
+    depends = []
+    glob_te = _with_unit(spec.requirements.tracking_error_max)
+    for sc in spec.scenarios:
+        written = [f"reference[{j}]" for j, ev in enumerate(sc.reference) if _with_unit(ev.value)]
+        written += [f"disturbance[{j}]" for j, ev in enumerate(sc.disturbance) if _with_unit(ev.value)]
+        if _with_unit(sc.noise_std):
+            written.append("noise_std")
+        if written:
+            depends.append({"scenario": sc.name, "verdicts": "every requirement of the scenario",
+                            "written_with_unit": written})
+            continue
+        sr = sc.requirements
+        own = sr is not None and sr.tracking_error_max is not None
+        if (own and _with_unit(sr.tracking_error_max)) or (not own and glob_te):
+            depends.append({"scenario": sc.name, "verdicts": "tracking_error",
+                            "written_with_unit": ["tracking_error_max"]})
+    return {"plants": list(plants), "output_unit": unit,
+            "statement": f"the output unit {unit!r} of {', '.join(plants)} is assumed (its source does not state it; "
+                         "the plant file's notes say why)",
+            "depends": depends,
+            "independent": "every verdict not listed under depends (the values behind it are bare numbers in the "
+                           "model's output unit, or percentages, times and angles)"}
 
 
 def _check_compatible(plant, nominal, data, key, spath) -> None:

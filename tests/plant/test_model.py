@@ -8,7 +8,8 @@ from synth.plant.library import list_plants, load_plant
 
 ALL = ["eap-position", "eap-force", "ipmc1-position", "ipmc2-position", "ipmc3-position", "ipmc1-force",
        "ipmc2-force", "ipmc3-force", "ipmc1-position-spoon", "ipmc2-position-spoon", "ipmc3-position-spoon",
-       "ipmc-position-ct", "ipmc-interval"]
+       "ipmc-position-ct", "ipmc-interval",
+       "ipmc3-position-spoon-signfix"]  # a documented variant, not a published model: the finger-3 sign hypothesis
 
 # Table 4-1 (poles, zeros), Table 4-2, Table 4-3 as printed
 TABLE_4_1 = {
@@ -23,7 +24,7 @@ TABLE_4_3 = {
 }
 
 
-def test_library_has_all_thirteen_models():
+def test_library_has_the_thirteen_published_models_and_the_one_variant():
     assert sorted(list_plants()) == sorted(ALL)
 
 

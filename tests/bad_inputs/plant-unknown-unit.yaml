@@ -1,5 +1,5 @@
 # expect: no stated output unit
-plant: ipmc1-position-spoon
+plant: plants/unknown-unit.yaml
 controller: {family: pid}
 actuator: {min: -3 V, max: 3 V}
 requirements: {overshoot_max: 20 %}
