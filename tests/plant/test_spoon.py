@@ -106,7 +106,7 @@ def test_output_unit_is_an_assumption_stated_in_every_spoon_plant():
     for name in ("ipmc1-position-spoon", "ipmc2-position-spoon", "ipmc3-position-spoon",
                  "ipmc3-position-spoon-signfix"):
         p = load_plant(name)
-        assert p.output_unit == "mm"
+        assert p.output_unit == "mm" and p.output_unit_assumed
         assert any("ASSUMED mm" in n for n in p.notes), name
 
 
