@@ -9,7 +9,8 @@ kernel of the pre-restructuring commit measured in the same session; MPC per-sam
 settling against the physical limit. Every timing is a median of REPS runs (default 5) unless
 the table says otherwise; the JSON of every section goes to build/bench/results.json.
 ``--quick`` (for trying the script) runs the reference with 3 000 evaluations and one spec per
-family.
+family, and the public PID benchmark batch (``bench_batch.py``) on one plant per family instead
+of all of them.
 """
 from __future__ import annotations
 
@@ -172,7 +173,27 @@ def limits_section() -> list:
     return lines + [""]
 
 
+def batch_section(rows: list) -> list:
+    import bench_batch
+    n_fam = len({r["family"] for r in rows})
+    return ["## Public PID benchmark batch: engine against classical tuning", "",
+            f"{len(rows)} plants of {n_fam} families in the style of Astrom and Hagglund's PID test batch "
+            "(`benchmarks/batch/`, written by `make_batch.py`: continuous models, zoh at about a tenth of the fastest "
+            "relevant time constant or dead time, one generic spec per family at the plant's time scale). The judge is "
+            "external to the engine: make_batch.py tunes every plant by SIMC, AMIGO or MIGO (whichever applies, "
+            "without synth), the spec names that design as `compare_with`, and synth's verifier runs both on the same "
+            "scenario; the spec's Ms limit is the classical Ms rounded up at the third decimal. At or ahead: verdict "
+            "pass, worst settling no slower than the classical design's, Ms no higher (to that rounding). The classical "
+            "designs are error-driven (b = c = 1) and are not required to meet the overshoot limit; the engine may "
+            "weight the setpoint (b in [0, 1]). GM: the smallest |gain margin| in dB (negative: the margin of a gain "
+            "decrease). Compile: design, exact verification and certificate, the whole batch in one `synth compile "
+            "--jobs 2` (physical-limit LP skipped), so two specs share the machine at a time.", "",
+            bench_batch.table(rows), "",
+            f"Batch compile wall time {rows[0]['batch_wall_s']:.0f} s." if rows else "", ""]
+
+
 def main(reps: int = 5, quick: bool = False) -> None:
+    import bench_batch
     import bench_mpc
     import bench_simulator
     import bench_synthesis
@@ -191,6 +212,8 @@ def main(reps: int = 5, quick: bool = False) -> None:
     results["simulator"] = bench_simulator.run(reps)
     results["kernel_ab"] = bench_simulator.kernel_against(KERNEL_BASELINE, max(reps, 5))
     results["mpc_steps"] = bench_mpc.run(reps)
+    results["batch"] = bench_batch.run(ROOT / "build" / "bench" / "batch", jobs=2,
+                                       stems=bench_batch.REPRESENTATIVES if quick else None)
     lines = ["# Benchmarks", "",
              f"Measured by `make bench` on {platform.machine()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}; " + ", ".join(f"{k} {v}" for k, v in _versions().items()) + ".",
@@ -200,6 +223,7 @@ def main(reps: int = 5, quick: bool = False) -> None:
     lines += simulator_section(results["simulator"], results["kernel_ab"])
     lines += mpc_step_section(results["mpc_steps"])
     lines += limits_section()
+    lines += batch_section(results["batch"])
     lines += [f"Benchmark run took {time.time() - t0:.0f} s."]
     out = ROOT / "build" / "bench"
     out.mkdir(parents=True, exist_ok=True)

@@ -150,4 +150,6 @@ def engine_report(res, settings, names, lower, upper, x, merit, problem, **extra
             "box": {"coordinates": list(names), "lower": np.asarray(lower).tolist(), "upper": np.asarray(upper).tolist(),
                     **extra},
             "x": np.asarray(x).tolist(), "batch_merit": float(merit),
-            "runners_up": [{"merit": m, "x": p.tolist()} for m, p in res.archive_best[1:4]]}
+            "runners_up": [{"merit": m, "x": p.tolist()} for m, p in res.archive_best[1:4]],
+            **({"screen_repeated": "no candidate was feasible on the cut runs: the global phase ran again on whole "
+                                   "runs"} if res.screen_repeated else {})}

@@ -34,10 +34,14 @@ class DiscreteTF:
         return np.roots(n) if n.size > 1 else np.zeros(0, complex)
 
     def dcgain(self) -> float:
-        """G(1) (+/-inf for a pole at z = 1, also when discretisation left it a rounding error away)."""
+        """G(1) (+/-inf for a pole at z = 1, also when discretisation left it a rounding error away).
+
+        The pole is found among the roots (within 1e-6 of 1), not from a small den(1): a stable
+        plant with many slow poles, e.g. 1/(s + 1)^8 at Ts = 0.1 s, has den(1) = 6.7e-9 and a finite gain.
+        """
         d = float(np.polyval(self.den, 1.0))
         n = float(np.polyval(self.num, 1.0))
-        if abs(d) <= 1e-10 * float(np.sum(np.abs(self.den))) and n != 0:
+        if n != 0 and len(self.den) > 1 and np.any(np.abs(np.roots(self.den) - 1.0) < 1e-6):
             return math.copysign(math.inf, n)
         with np.errstate(all="ignore"):
             return float(n / d)

@@ -91,6 +91,7 @@ class EngineResult:
     feasible_evaluations: int
     wall_s: float
     archive_best: list = field(default_factory=list)  # the best distinct points found, merit ascending
+    screen_repeated: bool = False  # the screen found nothing feasible: the global phase ran again on whole runs
 
 
 class _Counted:
@@ -186,13 +187,11 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
         X[:, free] = Z
         return X
 
-    gens = 0
-    if d == 0:
-        f(x_fixed[None, :])
-    else:
+    def global_phase(h) -> int:
         runs = max(settings.restarts, 1)
         seeds = np.random.SeedSequence(settings.seed).spawn(2 * runs)
         pop = max(settings.population, 5)
+        nit = 0
         for r in range(runs):
             # independent runs from different samples: one run can settle into the wrong basin, several rarely all do
             P = lo[free] + (hi[free] - lo[free]) * _latin_hypercube(pop, d, np.random.default_rng(seeds[2 * r]))
@@ -200,15 +199,31 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
                 P[i] = np.clip(np.asarray(s0, float)[free], lo[free], hi[free])
 
             def de_f(Z):  # scipy's vectorised convention: Z has shape (d, S)
-                return g(full(np.asarray(Z).T))
+                return h(full(np.asarray(Z).T))
 
             res = differential_evolution(de_f, list(zip(lo[free], hi[free])), vectorized=True, updating="deferred",
                                          init=P, maxiter=settings.generations, popsize=1, tol=0.0, atol=0.0,
                                          mutation=(0.5, 1.0), recombination=0.9, polish=False,
                                          strategy=settings.strategy, rng=np.random.default_rng(seeds[2 * r + 1]))
-            gens += int(res.nit)
-    n_global = sum(len(m) for m in g.m)
-    if g is not f and g.X:
+            nit += int(res.nit)
+        return nit
+
+    gens = 0
+    repeated = False
+    if d == 0:
+        f(x_fixed[None, :])
+    else:
+        gens = global_phase(g)
+        if g is not f and float(np.min(g.arrays()[1])) >= feasible_below:
+            # nothing feasible on the cut runs: a loop slower than the cut cannot show that it settles, so every
+            # candidate scores alike and the search has no direction (differential evolution then stops at once);
+            # the global phase runs again on whole runs, where the requirements can be judged
+            repeated = True
+            gens += global_phase(f)
+    n_screened = sum(len(m) for m in g.m) if g is not f else 0
+    n_global = n_screened + (sum(len(m) for m in f.m) if (repeated or g is f) else 0)
+    n_whole_global = sum(len(m) for m in f.m)  # whole-run evaluations before the local phase
+    if g is not f and g.X and not repeated:
         # the global phase's best distinct points, re-scored exactly: the local phase starts from these; with
         # sub-boxes named by the family (structurally different controllers), the best of each joins them
         Xg, mg = g.arrays()
@@ -235,8 +250,13 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
     i = int(np.argmin(m))
     best = [(float(m[j]), X[j].copy()) for j in _distinct_best(X, m, 8, width)]
     n_exact = len(m)
-    n_all = n_exact + (n_global if g is not f else 0)
+    if g is f:  # no screen: the global phase's evaluations are whole runs, the rest is the local phase
+        n_all, n_local = n_exact, n_exact - n_global
+    elif repeated:  # the screened phase, then a whole-run global phase, then the local phase
+        n_all, n_local = n_screened + n_exact, n_exact - n_whole_global
+    else:  # the screened phase; every whole-run evaluation (re-scoring its best, the local phase) counts as local
+        n_all, n_local = n_screened + n_exact, n_exact
     return EngineResult(x=X[i].copy(), merit=float(m[i]), evaluations=n_all, global_evaluations=n_global,
-                        local_evaluations=n_exact - (0 if g is not f else n_global), generations=gens,
+                        local_evaluations=n_local, generations=gens,
                         feasible_evaluations=int(np.sum(m < feasible_below)), wall_s=time.perf_counter() - t0,
-                        archive_best=best)
+                        archive_best=best, screen_repeated=repeated)

@@ -106,3 +106,15 @@ def test_stabilising_p_gains_of_an_unstable_first_order_plant_match_the_closed_f
     assert lo > (a - 1) / b and hi < (a + 1) / b
     assert lo == pytest.approx((a - 1) / b, rel=1e-5) and hi == pytest.approx((a + 1) / b, rel=1e-5)
     assert stabilising_p_gains([1.0], [1, -3.0, 2.25]) is None  # a double pole at 1.5: no P gain stabilises it
+
+
+def test_many_slow_stable_poles_have_a_finite_dc_gain():
+    # 1/(s + 1)^8 at Ts = 0.1 s: den(1) is 6.7e-9, yet no pole lies at z = 1 (a threshold on den(1) called it inf)
+    import control as ct
+    from synth.plant.model import DiscreteTF
+    d = ct.c2d(ct.tf([1.0], np.poly(-np.ones(8))), 0.1, "zoh")
+    G = DiscreteTF(np.asarray(d.num[0][0], float), np.asarray(d.den[0][0], float), 0.1)
+    assert abs(float(np.polyval(G.den, 1.0))) < 1e-8
+    assert np.isclose(G.dcgain(), 1.0, rtol=1e-5)
+    H = DiscreteTF(np.array([0.1]), np.polymul([1.0, -1.0], [1.0, -0.5]), 0.1)  # an integrator: infinite gain
+    assert H.dcgain() == np.inf
