@@ -48,8 +48,9 @@ def csv_text(columns: dict) -> str:
     """CSV text with a header of the column names and one row per sample (17 significant digits: round-trip)."""
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], float) for n in names])
+    fmt = ",".join(["%.17g"] * len(names))  # one format per row on Python floats: the same text, twice as fast
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.17g}" for v in row) for row in data]
+    lines += [fmt % tuple(row) for row in data.tolist()]
     return "\n".join(lines) + "\n"
 
 
