@@ -30,7 +30,7 @@ from . import __version__
 from .analysis.stepinfo import step_metrics
 from .errors import SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
-from .report.plots import plt, sequence_plot  # plt: matplotlib (Agg) as the other plots
+from .report.plots import position_sequence_plot, sequence_plot
 from .quantities import Percent, Seconds, Volts
 from .sim.closedloop import simulate
 from .sim.hybrid import simulate_finger
@@ -448,27 +448,6 @@ def _verify_position_finger(seq, fg: _PositionFinger, tr):
     return checks, metrics
 
 
-def _position_sequence_plot(path: Path, seq, fingers, trajs) -> None:
-    """Reference, tip position and voltage of every finger; the hold (grasp_at to release_at) shaded."""
-    fig, axes = plt.subplots(2, len(fingers), figsize=(4.2 * len(fingers), 5.5), sharex=True, squeeze=False)
-    for j, (fg, tr) in enumerate(zip(fingers, trajs)):
-        a, b = axes[:, j]
-        a.plot(tr.t, tr.r, "k--", lw=0.8, label="reference")
-        a.plot(tr.t, tr.y, lw=1.2, label="tip")
-        a.set_title(f"{fg.name} ({fg.position.plant.name})", fontsize=9)
-        a.set_ylabel(f"position, {fg.position.plant.output_unit}")
-        b.plot(tr.t, tr.u, lw=1.0)
-        b.set_ylabel("voltage, V")
-        b.set_xlabel("time, s")
-        for ax in (a, b):
-            ax.axvspan(seq.phases.grasp_at, seq.phases.release_at, alpha=0.08, color="tab:orange", lw=0)
-            ax.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def _run_position_sequence(path: Path, seq, fingers, out_dir, t0: float, log) -> SequenceResult:
     spath = str(path)
     ph = seq.phases
@@ -517,5 +496,7 @@ def _run_position_sequence(path: Path, seq, fingers, out_dir, t0: float, log) ->
             write_text_atomic(tmp / f"{fg.name}.csv", csv_text({"t": tr.t, "r_position": tr.r, "position": tr.y,
                                                                 "u": tr.u, "u_cmd": tr.u_cmd}))
         write_json_atomic(tmp / "sequence.json", cert)
-        _position_sequence_plot(tmp / "sequence.png", seq, fingers, trajs)
+        position_sequence_plot(tmp / "sequence.png", [(fg.name, fg.position.plant.name, fg.position.plant.output_unit, tr)
+                                                      for fg, tr in zip(fingers, trajs)],
+                               (seq.phases.grasp_at, seq.phases.release_at))
     return SequenceResult(spath, bool(passed), cert, messages, out)

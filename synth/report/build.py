@@ -35,10 +35,14 @@ def write_report(cert: dict, out: Path, plant=None, trajectories: list | None = 
                  figures: dict | None = None) -> list[str]:
     """Plots and reports for one compiled spec into ``out`` (which holds its CSVs, or pass ``trajectories``,
     or the ``figures`` already drawn as PNG bytes)."""
-    from ..plant.library import load_plant
-    from .plots import write_plots
-    plant = plant or load_plant(cert["plant"])
-    images = write_plots(cert, out, plant, trajectories, figures)
+    from .files import write_bytes_atomic
+    if figures is None:  # draw them here (matplotlib is imported only then; a compile's worker drew them)
+        from ..plant.library import load_plant
+        from .plots import render_plots
+        figures = render_plots(cert, plant or load_plant(cert["plant"]), trajectories, out)
+    for name, png in figures.items():
+        write_bytes_atomic(out / name, png)
+    images = list(figures)
     write_text_atomic(out / "report.md", report_markdown(cert, images))
     write_text_atomic(out / "report.html", report_html(cert, images))
     return images

@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 
 from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
 
-__all__ = ["write_plots", "render_plots", "sequence_plot"]
+__all__ = ["render_plots", "sequence_plot", "position_sequence_plot"]
 
 
 def _load_csv(path: Path) -> np.ndarray:
@@ -207,15 +207,6 @@ def render_plots(cert: dict, plant, trajectories: list | None = None, out: Path 
             "bode.png": _bode_plot(cert, plant, out), "nyquist.png": _nyquist_plot(cert, plant, out)}
 
 
-def write_plots(cert: dict, out: Path, plant, trajectories: list | None = None, figures: dict | None = None) -> list[str]:
-    """Write the figures of :func:`render_plots` (or ``figures`` already drawn) into ``out``; returns the names."""
-    from .files import write_bytes_atomic
-    figures = figures if figures is not None else render_plots(cert, plant, trajectories, out)
-    for name, png in figures.items():
-        write_bytes_atomic(out / name, png)
-    return list(figures)
-
-
 def sequence_plot(path: Path, fingers: list) -> None:
     """Position, force and voltage of every finger of a gripper sequence, force-control spans shaded.
 
@@ -242,6 +233,31 @@ def sequence_plot(path: Path, fingers: list) -> None:
                             color="tab:orange", lw=0)
             ax.grid(alpha=0.3)
         a.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.95, bottom=0.07, wspace=0.3, hspace=0.12)  # fixed: see _layout
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def position_sequence_plot(path: Path, fingers: list, hold: tuple) -> None:
+    """Reference, tip position and voltage of every finger of a position-only sequence, the hold shaded.
+
+    ``fingers``: (finger name, plant name, output unit, trajectory with t, r, y, u) per finger;
+    ``hold``: (grasp_at, release_at), s.
+    """
+    fig, axes = plt.subplots(2, len(fingers), figsize=(4.2 * len(fingers), 5.5), sharex=True, squeeze=False)
+    for j, (name, plant_name, unit, tr) in enumerate(fingers):
+        a, b = axes[:, j]
+        a.plot(tr.t, tr.r, "k--", lw=0.8, label="reference")
+        a.plot(tr.t, tr.y, lw=1.2, label="tip")
+        a.set_title(f"{name} ({plant_name})", fontsize=9)
+        a.set_ylabel(f"position, {unit}")
+        b.plot(tr.t, tr.u, lw=1.0)
+        b.set_ylabel("voltage, V")
+        b.set_xlabel("time, s")
+        for ax in (a, b):
+            ax.axvspan(*hold, alpha=0.08, color="tab:orange", lw=0)
+            ax.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper right")
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.94, bottom=0.09, wspace=0.3, hspace=0.12)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -483,6 +483,18 @@ def _refine(f_lo, f_hi, g_lo, g_hi, fun, iters: int = 24):
     return np.where(np.abs(fa) < np.abs(fb), a, b)
 
 
+_FLOAT_MAX = float(np.finfo(float).max)
+
+
+def _horner(p, x):
+    """np.polyval(p, x) for finite x, the same arithmetic from the leading coefficient on (no zeros_like, one
+    product fewer): this runs once per refinement step of every loop quantity."""
+    y = np.full_like(x, p[0])
+    for c in p[1:]:
+        y = y * x + c
+    return y
+
+
 def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
     """The loop requirements' values per row of L (on the grid ``f``), refined on the exact loop response.
 
@@ -495,7 +507,7 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
 
     def loop(rows, fq):
         zq = np.exp(2j * np.pi * fq * Ts)
-        return resp.at(rows, zq) * (np.polyval(num, zq) / np.polyval(den, zq))
+        return resp.at(rows, zq) * (_horner(num, zq) / _horner(den, zq))
 
     out = {}
     need_x = "phase_margin" in want or "crossover" in want
@@ -553,7 +565,10 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
 
         def sens(x):
             with np.errstate(all="ignore"):
-                return np.nan_to_num(np.abs(1.0 / (1.0 + loop(rows, x))), nan=np.inf)
+                v = np.abs(1.0 / (1.0 + loop(rows, x)))
+            v[v == np.inf] = _FLOAT_MAX  # as np.nan_to_num(v, nan=inf), without its overhead on small arrays
+            v[np.isnan(v)] = np.inf
+            return v
         # golden-section search for the peak between the grid's neighbours of the largest sample (one new point a step)
         g = (np.sqrt(5) - 1) / 2
         c1, c2 = b - g * (b - a), a + g * (b - a)
