@@ -181,25 +181,31 @@ def _results(args):
     from .report.outputs import write_compiled
     from .spec.load import load_problem
     controllers = None if args.no_lock else args.controllers
-    loaded = []
-    for spec in args.specs:
-        try:
-            loaded.append((spec, load_problem(spec)))
-        except InputError as exc:
-            loaded.append((spec, exc))
-    good = [(spec, pr) for spec, pr in loaded if not isinstance(pr, InputError)]
     bar = tqdm(total=len(args.specs), desc="compile", unit="spec", file=sys.stderr,
                disable=len(args.specs) < 2 or not sys.stderr.isatty())
-    jobs = args.jobs if len(good) > 1 else 1
+    jobs = args.jobs if len(args.specs) > 1 else 1
     try:
-        with open_executor(jobs, args.dask, getattr(args, "dask_timeout_s", 10.0)) as ex:
-            if len(good) > 1 or ex.kind == "dask":
-                print(f"compiling {len(good)} spec(s) on {ex.describe()}", file=sys.stderr)
+        # the pool first: its workers import what a solve needs while the specs are read here
+        with open_executor(jobs, args.dask, getattr(args, "dask_timeout_s", 10.0),
+                           preload=("synth.pipeline", "synth.report.plots")) as ex:
+            if ex.kind != "serial":
+                print(f"compiling {len(args.specs)} spec(s) on {ex.describe()}", file=sys.stderr)
             # bounds of the physical limit are properties of plant and step: reuse those the locks hold
             from .diagnosis import load_limit_cache
             cache = load_limit_cache(args.controllers)
-            outcomes = iter(ex.map(_solve_task, [(Path(spec).stem, pr, not args.no_physical_limit, cache,
-                                                  not args.no_report) for spec, pr in good]))
+            loaded = []
+
+            def tasks():  # each spec read, then shipped at once (a pool starts on it while the next is read)
+                for spec in args.specs:
+                    try:
+                        pr = load_problem(spec)
+                    except InputError as exc:
+                        loaded.append((spec, exc))
+                        continue
+                    loaded.append((spec, pr))
+                    yield Path(spec).stem, pr, not args.no_physical_limit, cache, not args.no_report
+
+            outcomes = iter(ex.map(_solve_task, tasks()))
             for spec, pr in loaded:
                 if isinstance(pr, InputError):
                     bar.update(1)

@@ -26,12 +26,16 @@ class Executor:
         self.kind, self._impl, self.workers, self.address = kind, impl, workers, address
 
     def map(self, fn, tasks):
-        """Results of ``fn`` over ``tasks`` in task order (an iterator for the local backends)."""
+        """Results of ``fn`` over ``tasks`` in task order (an iterator for the local backends).
+
+        ``tasks`` is consumed before this returns; on a process pool each task is submitted as
+        the iterable yields it, so a generator that prepares tasks keeps the workers busy meanwhile.
+        """
+        if self.kind == "process":
+            return self._impl.map(fn, tasks)
         tasks = list(tasks)
         if self.kind == "serial":
             return map(fn, tasks)
-        if self.kind == "process":
-            return self._impl.map(fn, tasks)
         futures = self._impl.map(fn, tasks, pure=False)
         return iter(self._impl.gather(futures))
 
@@ -59,7 +63,8 @@ def project_config(directory: str | Path = ".") -> dict:
 
 
 @contextmanager
-def open_executor(jobs: int = 1, dask: str | object | None = None, dask_timeout_s: float = 10.0):
+def open_executor(jobs: int = 1, dask: str | object | None = None, dask_timeout_s: float = 10.0,
+                  preload: tuple = ()):
     """Context manager yielding an :class:`Executor`.
 
     Parameters
@@ -71,6 +76,9 @@ def open_executor(jobs: int = 1, dask: str | object | None = None, dask_timeout_
         overrides ``jobs``.
     dask_timeout_s : float
         How long to try to reach the scheduler before giving up, s.
+    preload : tuple of str
+        Modules every local worker imports as it starts; the workers are started at once, so
+        their imports run while the caller is still preparing the tasks.
     """
     if dask is not None:
         try:
@@ -96,16 +104,23 @@ def open_executor(jobs: int = 1, dask: str | object | None = None, dask_timeout_
     threads = max(1, (os.cpu_count() or 1) // jobs)
     # forkserver, not fork: the kernel's OpenMP runtime must not be forked from a process that already runs it
     ctx = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_threads,
-                             initargs=(threads,)) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_start,
+                             initargs=(threads, tuple(preload))) as pool:
+        for _ in range(jobs):  # the pool starts a worker per submitted task: start them all now
+            pool.submit(int)
         yield Executor("process", pool, jobs)
 
 
-def _worker_threads(n: int) -> None:
-    """Pool initializer: the kernel's threads per worker, so that jobs x threads does not exceed the cores.
+def _worker_start(n: int, preload: tuple = ()) -> None:
+    """Pool initializer: the kernel's threads per worker, so that jobs x threads does not exceed the cores,
+    and the modules the tasks will need.
 
     Oversubscribed OpenMP threads spin-wait for each other; on 2 cores, 2 workers with 2 threads
     each ran the kernel several times slower than 1 thread each.
     """
+    import importlib
+
     import numba
     numba.set_num_threads(n)
+    for name in preload:
+        importlib.import_module(name)

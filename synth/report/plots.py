@@ -10,6 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
@@ -80,9 +81,15 @@ def _step_plot(cert, out: Path, unit: str, band_pct: float, data=None):
         ax.set_title(f"{sc['name']}  ({'PASS' if sc['passed'] else 'FAIL'})", fontsize=9)
         ax.set_ylabel(f"output ({unit})")
         ax.grid(alpha=0.3)
-        h, l = ax.get_legend_handles_labels()
-        uniq = dict(zip(l, h))
-        ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
+        _sparse_ticks(ax)
+    # one legend, on the first panel, for every kind of line of every panel (a legend per panel cost a
+    # fifth of the drawing time and repeated the same entries)
+    uniq = {}
+    for ax in axes[:, 0]:
+        h, lab = ax.get_legend_handles_labels()
+        for k, v in zip(lab, h):
+            uniq.setdefault(k, v)
+    axes[0, 0].legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time (s)")
     _layout(fig, len(scs))
     return _png(fig)
@@ -95,6 +102,12 @@ def _png(fig) -> bytes:
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     return buf.getvalue()
+
+
+def _sparse_ticks(ax) -> None:
+    """At most about 5 time ticks and 4 value ticks: each tick is a line and a text to lay out and draw."""
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.yaxis.set_major_locator(MaxNLocator(4))
 
 
 def _layout(fig, rows: int) -> None:
@@ -115,7 +128,8 @@ def _control_plot(cert, out: Path, data=None):
         ax.set_ylabel("voltage (V)")
         ax.set_title(sc["name"], fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        _sparse_ticks(ax)
+    axes[0, 0].legend(fontsize=7)  # the same two entries in every panel: once
     axes[-1, 0].set_xlabel("time (s)")
     _layout(fig, len(scs))
     return _png(fig)
