@@ -10,7 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from matplotlib.ticker import LogLocator, MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
@@ -153,6 +153,8 @@ def _bode_plot(cert, plant, out: Path):
     for ax in (a1, a2):
         if plant.band_hz is not None:
             ax.axvspan(*plant.band_hz, color="C2", alpha=0.12, label="identified band")
+        ax.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))  # 1-2-5 per decade: a third of the minor ticks
+        ax.yaxis.set_major_locator(MaxNLocator(6))
         ax.grid(alpha=0.3, which="both")
     for c in fr["crossovers"]:
         for ax in (a1, a2):
@@ -160,7 +162,8 @@ def _bode_plot(cert, plant, out: Path):
         a1.annotate(f"{c['hz']:.3g} Hz\nPM {c['phase_margin_deg']:.1f} deg", (c["hz"], 0), fontsize=7,
                     xytext=(3, 5), textcoords="offset points")
     for p in fr.get("phase_crossovers", []):
-        a2.annotate(f"GM {p['gain_margin_db']:.1f} dB", (p["hz"], -180), fontsize=7)
+        right = p["hz"] > f[-1] / 3  # near Nyquist: write the label to the left so that it stays in the figure
+        a2.annotate(f"GM {p['gain_margin_db']:.1f} dB", (p["hz"], -180), fontsize=7, ha="right" if right else "left")
     a1.set_ylabel("|L| (dB)")
     a2.set_ylabel("phase of L (deg)")
     a2.set_xlabel("frequency (Hz)")
