@@ -403,6 +403,13 @@ def _load_position_sequence(spath: str, data, controllers: Path):
                             "held at a steady voltage", position_of(data, key, spath))
         fingers.append(_PositionFinger(f.name, pos, des, lock, k, k * seq.phases.grasp_hold_voltage,
                                        k * seq.phases.release_hold_voltage))
+    ph = seq.phases
+    t = np.arange(int(math.floor(ph.duration / Ts + 1e-9)) + 1) * Ts
+    k_g, k_r = (int(np.searchsorted(t, v - 1e-9)) for v in (ph.grasp_at, ph.release_at))
+    for key, n in (("grasp_at", k_g), ("release_at", k_r - k_g), ("duration", t.size - k_r)):
+        if n < 2:  # every phase is checked on its samples: the initial rest, the grasp step and the release step
+            raise SpecError(f"phases.{key}: the phase before it (or, for duration, after release_at) holds {n} "
+                            f"sample(s) at Ts = {Ts:g} s; it needs at least 2", position_of(data, ("phases", key), spath))
     return seq, data, fingers
 
 

@@ -95,3 +95,17 @@ def test_hold_voltage_outside_the_actuator_is_a_located_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "not strictly inside the actuator limits" in err and "bad.yaml:" in err
     assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ("release_at: 40 s", "release_at: 20.002 s", "release_at"),   # grasp and release in the same sample
+    ("grasp_at: 20 s", "grasp_at: 1e-9 s", "grasp_at"),            # no sample of rest before the grasp
+])
+def test_a_phase_without_samples_is_a_located_error(tmp_path, capsys, old, new, key):
+    text = SEQ.read_text()
+    assert old in text
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace(old, new).replace("specs/", str(ROOT / "specs") + "/"))
+    code = main(["sequence", str(bad), "--out", str(tmp_path / "o"), "--controllers", str(ROOT / "controllers")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"phases.{key}" in err and "bad.yaml:" in err and "Traceback" not in err

@@ -36,13 +36,22 @@ class DiscreteTF:
     def dcgain(self) -> float:
         """G(1) (+/-inf for a pole at z = 1, also when discretisation left it a rounding error away).
 
-        The pole is found among the roots (within 1e-6 of 1), not from a small den(1): a stable
-        plant with many slow poles, e.g. 1/(s + 1)^8 at Ts = 0.1 s, has den(1) = 6.7e-9 and a finite gain.
+        A pole at z = 1 is found among the roots: the mean of the roots within 1e-3 of 1 lies within
+        1e-9 of it (the mean of an m-fold root is well conditioned even where np.roots spreads the
+        root itself by eps**(1/m)). A small den(1) alone is no pole there: 1/(s + 1)^8 at Ts = 0.1 s
+        has den(1) = 6.7e-9 and a gain of 1. Factors (z - 1) common to num and den are divided out.
         """
-        d = float(np.polyval(self.den, 1.0))
-        n = float(np.polyval(self.num, 1.0))
-        if n != 0 and len(self.den) > 1 and np.any(np.abs(np.roots(self.den) - 1.0) < 1e-6):
-            return math.copysign(math.inf, n)
+        num, den = np.asarray(self.num, float), np.asarray(self.den, float)
+        while len(num) > 1 and len(den) > 1 and abs(np.polyval(num, 1.0)) <= 1e-12 * np.sum(np.abs(num)) \
+                and abs(np.polyval(den, 1.0)) <= 1e-12 * np.sum(np.abs(den)):
+            num, den = np.polydiv(num, [1.0, -1.0])[0], np.polydiv(den, [1.0, -1.0])[0]
+        n = np.float64(np.polyval(num, 1.0))
+        d = np.float64(np.polyval(den, 1.0))
+        if n != 0 and len(den) > 1:
+            r = np.roots(den)
+            near = r[np.abs(r - 1.0) < 1e-3]
+            if d == 0 or (near.size and abs(np.mean(near) - 1.0) < 1e-9):
+                return math.copysign(math.inf, float(n))
         with np.errstate(all="ignore"):
             return float(n / d)
 

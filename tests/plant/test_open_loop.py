@@ -118,3 +118,20 @@ def test_many_slow_stable_poles_have_a_finite_dc_gain():
     assert np.isclose(G.dcgain(), 1.0, rtol=1e-5)
     H = DiscreteTF(np.array([0.1]), np.polymul([1.0, -1.0], [1.0, -0.5]), 0.1)  # an integrator: infinite gain
     assert H.dcgain() == np.inf
+
+
+@pytest.mark.parametrize("den, dc", [
+    (np.poly([1.0, 1.0, 1.0]), math.inf),            # a triple pole at z = 1: np.roots spreads it by ~1e-5
+    (np.poly([1.0, 1.0, 1.0, 1.0]), math.inf),       # quadruple: spread ~1e-4
+    (np.array([1.0, -(1 - 5e-7)]), 1.0),              # a slow stable pole (tau = 200 s at Ts = 0.1 ms): finite
+])
+def test_dc_gain_of_repeated_integrators_and_of_slow_stable_poles(den, dc):
+    from synth.plant.model import DiscreteTF
+    num = np.array([1.0]) if dc == math.inf else np.array([5e-7])
+    g = DiscreteTF(num, np.asarray(den, float), 0.01).dcgain()
+    assert g == dc if dc == math.inf else np.isclose(g, dc, rtol=1e-6)
+
+
+def test_a_factor_z_minus_1_common_to_num_and_den_cancels():
+    from synth.plant.model import DiscreteTF
+    assert np.isclose(DiscreteTF(np.array([1.0, -1.0]), np.polymul([1.0, -1.0], [1.0, -0.5]), 0.1).dcgain(), 2.0)
