@@ -21,23 +21,19 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
 
 from . import __version__
 from .analysis.stepinfo import step_metrics
 from .errors import SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
 from .report.plots import position_sequence_plot, sequence_plot
-from .quantities import Percent, Seconds, Volts
 from .sim.closedloop import simulate
 from .sim.hybrid import simulate_finger
 from .spec.load import load_problem
-from .spec.schema import Actuator
-from .spec.sequence import SequenceSpec, StepRequirements
-from .strict import StrictModel, validate_document
+from .spec.sequence import PositionSequenceSpec, SequenceSpec
+from .strict import validate_document
 from .yamlio import position_of, read_yaml
 from .units import UnitError, parse_quantity
 from .verify.verifier import requirement_check
@@ -228,6 +224,14 @@ def _verify_finger(seq, fg: _Finger, tr):
     return checks, metrics
 
 
+def _finger_verdict(name: str, checks: list, messages: list) -> bool:
+    """Whether every check of a finger passed; each failed one appended to ``messages`` with value and limit."""
+    for c in checks:
+        if not c.passed:
+            messages.append(f"{name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
+    return all(c.passed for c in checks)
+
+
 def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: str | Path = "controllers",
                  log=lambda s: None) -> SequenceResult:
     """Simulate and verify a gripper sequence; write its certificate, CSVs and plots.
@@ -260,10 +264,7 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
                              fg.object_at, r_pos, r_f, k_rel, (seq.actuator.min, seq.actuator.max), fg.unload_force)
         sim_s = time.perf_counter() - ts0
         checks, metrics = _verify_finger(seq, fg, tr)
-        passed = all(c.passed for c in checks)
-        for c in checks:
-            if not c.passed:
-                messages.append(f"{fg.name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
+        passed = _finger_verdict(fg.name, checks, messages)
         log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; contact at {metrics['contact_time_s']} s, "
             f"simulated in {sim_s * 1e3:.1f} ms")
         rows.append({"name": fg.name, "passed": passed, "object_at": fg.object_at, "position_unit": punit,
@@ -307,74 +308,6 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
 # ---------------------------------------------------------------------------------------------------
 # Position-only pick-hold-drop (Fig. 6-14): kind: position-sequence
 # ---------------------------------------------------------------------------------------------------
-class PositionStepRequirements(StepRequirements):
-    """STEPSPECS requirements of one position step, and the move the wrong way first."""
-
-    undershoot_max: Percent | None = None
-
-
-class PositionFinger(StrictModel):
-    """One finger: the spec whose committed position controller (and nominal plant) it runs."""
-
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=40)
-    position_spec: str
-
-
-class PositionPhases(StrictModel):
-    """Timing and step sizes; every step is the position a finger's model holds at a steady voltage.
-
-    Before ``grasp_at`` the reference is zero (the initial regulation); from ``grasp_at`` it is
-    DC gain x ``grasp_hold_voltage``, from ``release_at`` DC gain x ``release_hold_voltage``.
-    """
-
-    grasp_at: Seconds
-    grasp_hold_voltage: Volts
-    release_at: Seconds
-    release_hold_voltage: Volts = 0.0
-    duration: Seconds
-
-    @model_validator(mode="after")
-    def _order(self):
-        if not 0 < self.grasp_at < self.release_at < self.duration:
-            raise ValueError("phases must satisfy 0 < grasp_at < release_at < duration")
-        if self.duration > 600:
-            raise ValueError("duration must be at most 600 s")
-        if self.grasp_hold_voltage == 0 or self.grasp_hold_voltage == self.release_hold_voltage:
-            raise ValueError("grasp_hold_voltage must differ from zero and from release_hold_voltage (a step)")
-        return self
-
-
-class PositionSequenceRequirements(StrictModel):
-    """What every finger must do in every phase; error limits in % of the grasp step."""
-
-    initial_error_max: Percent | None = None  # max |y| before grasp_at
-    grasp: PositionStepRequirements = PositionStepRequirements()    # step 0 -> grasp level at grasp_at
-    hold_error_max: Percent | None = None     # max |y - grasp level| from the grasp step's settling to release_at
-    release: PositionStepRequirements = PositionStepRequirements()  # step grasp level -> release level
-
-
-class PositionSequenceSpec(StrictModel):
-    """A position-only pick-hold-drop: each finger's committed position controller, no contact model."""
-
-    kind: Literal["position-sequence"]
-    description: str | None = None
-    assumptions: list[str] = Field(default_factory=list)  # stated in the file, copied into the certificate
-    fingers: list[PositionFinger] = Field(min_length=1, max_length=10)
-    actuator: Actuator
-    phases: PositionPhases
-    requirements: PositionSequenceRequirements
-
-    @model_validator(mode="after")
-    def _check(self):
-        names = [f.name for f in self.fingers]
-        if len(set(names)) != len(names):
-            raise ValueError("finger names must be unique")
-        for v in (self.phases.grasp_hold_voltage, self.phases.release_hold_voltage):
-            if not self.actuator.min < v < self.actuator.max:
-                raise ValueError(f"a hold voltage of {v:g} V is not strictly inside the actuator limits")
-        return self
-
-
 @dataclass
 class _PositionFinger:
     name: str
@@ -471,10 +404,7 @@ def _run_position_sequence(path: Path, seq, fingers, out_dir, t0: float, log) ->
                       anti_windup=fg.design.anti_windup)
         sim_s = time.perf_counter() - ts0
         checks, metrics = _verify_position_finger(seq, fg, tr)
-        passed = all(c.passed for c in checks)
-        for c in checks:
-            if not c.passed:
-                messages.append(f"{fg.name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
+        passed = _finger_verdict(fg.name, checks, messages)
         log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; grasp {fg.grasp_to:.4g} {unit} "
             f"({ph.grasp_hold_voltage:g} V x {fg.dc_gain:.4g} {unit}/V), simulated in {sim_s * 1e3:.1f} ms")
         rows.append({"name": fg.name, "passed": passed, "position_unit": unit, "position_plant": fg.position.plant.name,

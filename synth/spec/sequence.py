@@ -15,7 +15,9 @@ from .schema import Actuator
 from ..quantities import OutputQuantity, Percent, Seconds, Volts
 from ..strict import StrictModel
 
-__all__ = ["SequenceSpec", "FingerEntry", "Phases", "SequenceRequirements", "StepRequirements"]
+__all__ = ["SequenceSpec", "FingerEntry", "Phases", "SequenceRequirements", "StepRequirements",
+           "PositionSequenceSpec", "PositionFinger", "PositionPhases", "PositionSequenceRequirements",
+           "PositionStepRequirements"]
 
 
 class FingerEntry(StrictModel):
@@ -89,7 +91,80 @@ class SequenceSpec(StrictModel):
 
     @model_validator(mode="after")
     def _names(self):
-        names = [f.name for f in self.fingers]
-        if len(set(names)) != len(names):
-            raise ValueError("finger names must be unique")
+        _unique_names(self.fingers)
+        return self
+
+
+def _unique_names(fingers) -> None:
+    names = [f.name for f in fingers]
+    if len(set(names)) != len(names):
+        raise ValueError("finger names must be unique")
+
+
+# ---------------------------------------------------------------------------------------------------
+# Position-only pick-hold-drop (Fig. 6-14): kind: position-sequence
+# ---------------------------------------------------------------------------------------------------
+class PositionStepRequirements(StepRequirements):
+    """STEPSPECS requirements of one position step, and the move the wrong way first."""
+
+    undershoot_max: Percent | None = None
+
+
+class PositionFinger(StrictModel):
+    """One finger: the spec whose committed position controller (and nominal plant) it runs."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=40)
+    position_spec: str
+
+
+class PositionPhases(StrictModel):
+    """Timing and step sizes; every step is the position a finger's model holds at a steady voltage.
+
+    Before ``grasp_at`` the reference is zero (the initial regulation); from ``grasp_at`` it is
+    DC gain x ``grasp_hold_voltage``, from ``release_at`` DC gain x ``release_hold_voltage``.
+    """
+
+    grasp_at: Seconds
+    grasp_hold_voltage: Volts
+    release_at: Seconds
+    release_hold_voltage: Volts = 0.0
+    duration: Seconds
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not 0 < self.grasp_at < self.release_at < self.duration:
+            raise ValueError("phases must satisfy 0 < grasp_at < release_at < duration")
+        if self.duration > 600:
+            raise ValueError("duration must be at most 600 s")
+        if self.grasp_hold_voltage == 0 or self.grasp_hold_voltage == self.release_hold_voltage:
+            raise ValueError("grasp_hold_voltage must differ from zero and from release_hold_voltage (a step)")
+        return self
+
+
+class PositionSequenceRequirements(StrictModel):
+    """What every finger must do in every phase; error limits in % of the grasp step."""
+
+    initial_error_max: Percent | None = None  # max |y| before grasp_at
+    grasp: PositionStepRequirements = PositionStepRequirements()    # step 0 -> grasp level at grasp_at
+    hold_error_max: Percent | None = None     # max |y - grasp level| from the grasp step's settling to release_at
+    release: PositionStepRequirements = PositionStepRequirements()  # step grasp level -> release level
+
+
+class PositionSequenceSpec(StrictModel):
+    """A position-only pick-hold-drop: each finger's committed position controller, no contact model."""
+
+    kind: Literal["position-sequence"]
+    description: str | None = None
+    assumptions: list[str] = Field(default_factory=list)  # stated in the file, copied into the certificate
+    fingers: list[PositionFinger] = Field(min_length=1, max_length=10)
+    actuator: Actuator
+    phases: PositionPhases
+    requirements: PositionSequenceRequirements
+
+    @model_validator(mode="after")
+    def _check(self):
+        _unique_names(self.fingers)
+        for v in (self.phases.grasp_hold_voltage, self.phases.release_hold_voltage):
+            if not self.actuator.min < v < self.actuator.max:
+                raise ValueError(f"a hold voltage of {v:g} V is not strictly inside the actuator limits")
         return self

@@ -30,7 +30,8 @@ def test_same_seed_same_answer_and_fixed_coordinates_stay_fixed():
     assert a.x[2] == 2.0
 
 
-def test_screening_merit_guides_the_global_phase_only():
+def _counted_space(screen_fn):
+    """A search space over the constrained Rastrigin with a screen; ``calls`` counts the points each merit saw."""
     calls = {"exact": 0, "screen": 0}
 
     def exact(X):
@@ -39,9 +40,13 @@ def test_screening_merit_guides_the_global_phase_only():
 
     def screen(X):
         calls["screen"] += len(X)
-        return _rastrigin_with_constraint(X) * 0.5  # a cheaper, biased estimate
+        return screen_fn(X)
 
-    sp = SearchSpace(("a", "b"), np.array([-5.0, -5.0]), np.array([5.0, 5.0]), exact, screen=screen)
+    return SearchSpace(("a", "b"), np.array([-5.0, -5.0]), np.array([5.0, 5.0]), exact, screen=screen), calls
+
+
+def test_screening_merit_guides_the_global_phase_only():
+    sp, calls = _counted_space(lambda X: _rastrigin_with_constraint(X) * 0.5)  # a cheaper, biased estimate
     res = engine_search(sp, EngineSettings(seed=0, population=20, generations=20, local_evaluations=200))
     assert calls["screen"] == res.global_evaluations and calls["exact"] == res.local_evaluations
     assert res.merit == _rastrigin_with_constraint(res.x[None, :])[0]  # the reported merit is the exact one
@@ -49,17 +54,7 @@ def test_screening_merit_guides_the_global_phase_only():
 
 def test_a_blind_screen_sends_the_global_phase_to_whole_runs():
     # a screen that cannot judge any candidate (every cut run infeasible alike, as for a plant slower than the cut)
-    calls = {"exact": 0, "screen": 0}
-
-    def exact(X):
-        calls["exact"] += len(X)
-        return _rastrigin_with_constraint(X)
-
-    def screen(X):
-        calls["screen"] += len(X)
-        return np.full(len(X), 1e6 + 1.0)
-
-    sp = SearchSpace(("a", "b"), np.array([-5.0, -5.0]), np.array([5.0, 5.0]), exact, screen=screen)
+    sp, calls = _counted_space(lambda X: np.full(len(X), 1e6 + 1.0))
     res = engine_search(sp, EngineSettings(seed=1, population=40, generations=60, local_evaluations=400))
     assert res.screen_repeated
     assert np.allclose(res.x, [0.3, -0.2], atol=1e-3) and res.merit < 1e-5  # found on whole runs
