@@ -6,12 +6,13 @@ SYNTH  := $(VENV)/bin/synth
 SPECS  := $(wildcard specs/*.yaml)
 SEQS   := $(wildcard sequences/*.yaml)
 
-.PHONY: compile test verify bench clean
+.PHONY: compile test verify bench clean constraints
 
-$(VENV)/.installed: pyproject.toml
+# constraints.txt pins every package to the version the suite was last run with (reproducible installs)
+$(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q --upgrade -c constraints.txt pip
+	$(PY) -m pip install -q -c constraints.txt -e '.[test]'
 	touch $@
 
 compile: $(VENV)/.installed
@@ -32,6 +33,11 @@ test: $(VENV)/.installed
 
 clean:
 	rm -rf build .pytest_cache
+
+# after a deliberate upgrade: record the versions now installed (then run make test and commit both)
+constraints: $(VENV)/.installed
+	{ sed -n '1,2p' constraints.txt; $(PY) -m pip freeze --all --exclude-editable | grep -v '^#\|^setuptools=='; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/run.py 5

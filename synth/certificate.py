@@ -23,9 +23,25 @@ from .problem import DesignProblem
 from .verify.verifier import Verification
 
 __all__ = ["certificate", "lock_certificate", "design_from_certificate", "controller_entry", "summary_of",
-           "trajectories_of", "BUILD_ONLY", "Certificate", "validate_certificate", "read_certificate"]
+           "trajectories_of", "BUILD_ONLY", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
 
-BUILD_ONLY = ("timing", "other_designs")  # in build/<spec>/controller.json, never in the lock certificate
+# in build/<spec>/controller.json, never in the lock certificate: they depend on the machine or on this run
+BUILD_ONLY = ("timing", "other_designs", "versions", "lock")
+NUMERICAL_PACKAGES = ("numpy", "scipy", "control", "osqp", "cvxpy", "casadi", "numba", "llvmlite", "highspy",
+                      "clarabel", "matplotlib")
+
+
+def numerical_versions() -> dict:
+    """The installed versions of Python and of the numerical packages a certificate's numbers depend on."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"python": platform.python_version(), "machine": platform.machine()}
+    for name in NUMERICAL_PACKAGES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 def _worst_phase_margin(ver: Verification):
@@ -263,7 +279,7 @@ class VerificationEntry(_Model):
 
 
 class Certificate(_Model):
-    """A synth certificate (``build/<spec>/controller.json``; the lock in ``controllers/`` omits timing and other_designs)."""
+    """A synth certificate (``build/<spec>/controller.json``; the lock in ``controllers/`` omits BUILD_ONLY)."""
 
     synth_version: str
     spec: str
@@ -289,6 +305,8 @@ class Certificate(_Model):
     comparison: dict[str, Any] | None = None
     timing: dict[str, Any] | None = None
     other_designs: list[dict[str, Any]] | None = None
+    versions: dict[str, Any] | None = None
+    lock: dict[str, Any] | None = None
 
 
 def validate_certificate(cert: dict, where: str = "certificate") -> Certificate:

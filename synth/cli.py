@@ -160,10 +160,11 @@ def _fmt(x, nd=3):
 def _solve_task(task):
     """Worker side of a batch compile: solve one loaded problem (no files read or written)."""
     from .pipeline import solve_problem
-    stem, problem, physical_limit, limit_cache, figures = task
+    stem, problem, physical_limit, limit_cache, figures, lock, relock = task
     try:
         return solve_problem(problem, log=lambda s: print(f"{stem}: {s.strip()}", file=sys.stderr),
-                             physical_limit=physical_limit, limit_cache=limit_cache, figures=figures)
+                             physical_limit=physical_limit, limit_cache=limit_cache, figures=figures,
+                             lock=lock, relock=relock)
     except InputError as exc:  # located input errors travel back as values, not as a crashed batch
         return exc
 
@@ -178,6 +179,7 @@ def _results(args):
     """
     from tqdm import tqdm
     from .executor import open_executor
+    from .lock import read_lock
     from .report.outputs import write_compiled
     from .spec.load import load_problem
     controllers = None if args.no_lock else args.controllers
@@ -203,7 +205,9 @@ def _results(args):
                         loaded.append((spec, exc))
                         continue
                     loaded.append((spec, pr))
-                    yield Path(spec).stem, pr, not args.no_physical_limit, cache, not args.no_report
+                    stem = Path(spec).stem
+                    lock = None if controllers is None else read_lock(Path(controllers) / f"{stem}.json")
+                    yield stem, pr, not args.no_physical_limit, cache, not args.no_report, lock, args.relock
 
             outcomes = iter(ex.map(_solve_task, tasks()))
             for spec, pr in loaded:
@@ -258,15 +262,19 @@ def cmd_compile(args) -> int:
         for o in c.get("other_designs", []):
             print(f"  vs {o['family']} design {o['spec']}: settling {_fmt(o.get('settling_time_s_worst'))} s, overshoot "
                   f"{_fmt(o.get('overshoot_pct_worst'))} %, PM {_fmt(o.get('phase_margin_deg_worst'))} deg")
-        print(f"  wrote {res.out_dir}/controller.json" + ("" if args.no_lock or not res.ok else
-                                                         f" and {args.controllers}/{Path(spec).stem}.json"))
+        lockfile = f"{args.controllers}/{Path(spec).stem}.json"
+        print(f"  wrote {res.out_dir}/controller.json" + (f" and {lockfile}" if res.lock_written else ""))
+        _print_lock(res, lockfile)
         if not res.ok:
             worst = max(worst, 1)
         from .report.build import binding_requirement
         rows.append({"spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
                      "family": c.get("controller", {}).get("type"), **summ,
                      "binding": binding_requirement(c),
-                     "solve_s": solve_s, "not_met": res.messages})
+                     "solve_s": solve_s, "not_met": res.messages,
+                     "lock": None if res.lock is None else ("kept" if res.lock.action == "keep" else
+                                                            "written" if res.lock_written else "not written"),
+                     "engine_regression": None if res.lock is None else res.lock.regression})
         certs.append((spec, c))
     for spec, err in [(r["spec"], r["error"]) for r in rows if "error" in r]:
         certs.append((spec, err))
@@ -282,6 +290,22 @@ def cmd_compile(args) -> int:
     elif len(rows) > 1:
         _summary_table(rows)
     return worst
+
+
+def _print_lock(res, lockfile: str) -> None:
+    """What the compile did with the committed lock: kept (and why), rewritten (the numbers that changed), or neither."""
+    d = res.lock
+    if d is None:
+        return
+    if d.action == "keep":
+        print(f"  {lockfile} kept: {d.reason}")
+    elif res.lock_written:
+        changes = f": {', '.join(d.changes)}" if d.changes else ""
+        print(f"  {lockfile} rewritten ({d.reason}){changes}")
+    else:
+        print(f"  {lockfile} not replaced: the fresh design did not verify ({d.reason})")
+    if d.regression:
+        print(f"  engine regression: {d.regression}; the committed lock stays")
 
 
 def _summary_table(rows):
@@ -426,6 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", default="build")
     a.add_argument("--controllers", default="controllers", help="directory of the lock certificates")
     a.add_argument("--no-lock", action="store_true", help="do not write the lock certificate")
+    a.add_argument("--relock", action="store_true",
+                   help="write the fresh design's lock even when the committed one still holds")
     a.add_argument("--json", action="store_true", help="print the summary as JSON")
     a.add_argument("--jobs", "-j", type=int, default=None,
                    help="compile specs in parallel on this many local processes (default: [tool.synth] jobs, else 1)")

@@ -28,12 +28,13 @@ found this way is the best the search reached, not a proof.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
 
 from .analysis.limits import settling_time_lower_bound, limit_key
+from .certificate import read_certificate
+from .errors import InputError
 from .problem import DesignProblem
 from .requirements import BY_NAME, REQUIREMENTS, SCENARIO, STEP, by_scope
 
@@ -87,11 +88,11 @@ def load_limit_cache(controllers_dir: str | Path | None) -> dict:
     if controllers_dir is None or not Path(controllers_dir).is_dir():
         return cache
     for f in sorted(Path(controllers_dir).glob("*.json")):
-        try:
-            c = json.loads(f.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        try:  # only certificates: a lock that is not one is reported (and replaced) by its own spec's compile
+            c = read_certificate(f)
+        except InputError:
             continue
-        for e in (c.get("verification") or {}).get("physical_limit", {}).get("entries", []) or []:
+        for e in ((c.get("verification") or {}).get("physical_limit") or {}).get("entries", []) or []:
             if isinstance(e, dict) and isinstance(e.get("key"), str):
                 cache[e["key"]] = e
     return cache

@@ -1,22 +1,43 @@
-"""Lock certificates: re-check a committed certificate against the current spec and plant, without re-solving.
+"""Lock certificates: re-check a committed certificate without re-solving, and decide when a compile may replace it.
 
-The controller is rebuilt from the certificate and verified again; the proofs of
-infeasibility are recomputed; every recorded requirement value must come out the same
-(relative 1e-6), and the verdict too.
+A lock is pinned like a dependency lock. ``synth verify`` rebuilds the controller from the
+certificate, verifies it again and recomputes the proofs; every recorded requirement value must
+come out the same within :data:`VERIFY_REL_TOL` of the value or of the requirement's limit (or
+:data:`VERIFY_ABS_TOL` absolute, whichever is largest), and the verdict and every uncertainty
+set's pass count exactly. Tolerance relative to the limit as well as to the value, because a
+small value that is a difference of large ones (0.11 % overshoot of a 1 mm step) moves by more
+than 1e-6 of itself when the controller's coefficients move by 1e-10.
+
+``synth compile`` solves afresh and then asks :func:`decide_lock` what to do with the committed
+lock: keep it byte for byte while the spec's and plants' hashes are those it records, it still
+verifies, and the fresh design is not better by more than :data:`LOCK_MARGIN` of the objective;
+rewrite it otherwise (or with ``--relock``). A fresh design worse by more than the margin, or
+one that fails where the lock passes, is an engine regression: the lock is kept and the
+decision says so. Because keeping requires the lock to pass the very check ``synth verify``
+makes, no kept lock can fail verify.
 """
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .certificate import design_from_certificate, read_certificate
 from .diagnosis import apply_proofs, failed_settling, reachability_proofs, settling_proofs, step_bounds, verdict
+from .errors import InputError
+from .problem import DesignProblem
 from .spec.load import load_problem
 from .verify.montecarlo import verify_uncertainty
-from .verify.verifier import Verification, verify
+from .verify.verifier import Verification, objective_value, verify
 
-__all__ = ["LockCheck", "check_locked", "verify_locked"]
+__all__ = ["LockCheck", "LockDecision", "check_certificate", "check_locked", "verify_locked", "read_lock",
+           "decide_lock", "changed_numbers", "same_value", "LOCK_MARGIN", "VERIFY_REL_TOL", "VERIFY_ABS_TOL"]
+
+VERIFY_REL_TOL = 1e-6  # a re-simulated requirement value may differ from the recorded one by this much, relative
+#                        to the value or to the requirement's limit ...
+VERIFY_ABS_TOL = 1e-9  # ... or by this much (absolute, in the requirement's unit), whichever is largest
+LOCK_MARGIN = 0.01     # a fresh design replaces a valid lock only when its objective is better by more than 1 %
 
 
 @dataclass
@@ -27,40 +48,40 @@ class LockCheck:
     messages: list
     verification: Verification | None = None
     certificate: dict | None = None
+    why: list = field(default_factory=list)  # the verdict's reasons for the re-verified design
 
 
-def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> LockCheck:
-    """Re-check the checked-in certificate of a spec against the current spec and plant.
+def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | None = None,
+                      uncertainty: list | None = None) -> LockCheck:
+    """Re-check certificate ``cert`` against ``problem`` (pure: no files).
 
-    The controller is rebuilt from the certificate and verified again (no re-solve); the
+    The controller is rebuilt from the certificate and verified again (``ver``, when given,
+    is that verification already computed for the same controller in this process); the
     proofs of infeasibility are recomputed; every recorded requirement value must come out
-    the same (relative 1e-6).
+    the same within :data:`VERIFY_REL_TOL` / :data:`VERIFY_ABS_TOL`, the verdict and the pass
+    counts of the uncertainty sets exactly.
     """
-    spec_path = Path(spec_path)
-    lock = Path(controllers_dir) / f"{spec_path.stem}.json"
-    if not lock.is_file():
-        return LockCheck(False, [f"no certificate {lock}: run 'synth compile {spec_path}' and commit it"])
-    cert = read_certificate(lock)
-    problem = load_problem(spec_path)
     msgs = []
+    lock = cert.get("spec", "the certificate")
     if cert.get("spec_sha256") != problem.spec_sha256:
-        msgs.append(f"spec {spec_path} changed since {lock} was written (sha256 {problem.spec_sha256[:12]} != "
+        msgs.append(f"spec {problem.spec_path} changed since {lock} was locked (sha256 {problem.spec_sha256[:12]} != "
                     f"{str(cert.get('spec_sha256'))[:12]}): recompile")
     locked = {p.get("name"): p.get("sha256") for p in cert.get("plants", [])}
     locked.setdefault(cert.get("plant"), cert.get("plant_sha256"))
     for p in problem.plants or (problem.plant,):
         if locked.get(p.name) != p.sha256:
-            msgs.append(f"plant {p.name} ({p.path}) changed since {lock} was written (or was not part of it): recompile")
+            msgs.append(f"plant {p.name} ({p.path}) changed since the lock was written (or was not part of it): "
+                        "recompile")
     if msgs:
         return LockCheck(False, msgs, None, cert)
     design = design_from_certificate(cert, problem)
-    ver = verify(problem, design)
+    ver = verify(problem, design) if ver is None else ver
     cache = {e["key"]: e for e in cert.get("verification", {}).get("physical_limit", {}).get("entries", [])}
     failed = failed_settling(ver)
     proofs = reachability_proofs(problem) + (settling_proofs(problem, step_bounds(problem, cache, only=failed))
                                              if failed else [])
     apply_proofs(problem, ver, proofs)
-    unc = verify_uncertainty(problem, design) if problem.uncertainty else []
+    unc = (verify_uncertainty(problem, design) if problem.uncertainty else []) if uncertainty is None else uncertainty
     v, why = verdict(problem, ver, proofs, all(u["passed"] for u in unc))
     if v != cert.get("verdict"):
         msgs.append(f"verdict is {v} now, certificate says {cert.get('verdict')}")
@@ -72,7 +93,7 @@ def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controlle
     for s in ver.scenarios:
         for r in s.requirements:
             v0 = old.get((s.name, r.name, r.step))
-            if isinstance(v0, (int, float)) and math.isfinite(r.value) and not math.isclose(v0, r.value, rel_tol=1e-6, abs_tol=1e-9):
+            if isinstance(v0, (int, float)) and math.isfinite(r.value) and not same_value(v0, r.value, r.limit):
                 msgs.append(f"{s.name}: {r.name} re-simulated as {r.value:.6g}, certificate says {v0:.6g}")
     if unc:
         old_u = {u["name"]: u for u in cert["verification"].get("uncertainty", [])}
@@ -84,7 +105,27 @@ def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controlle
             if u0["passed_members"] != rep["passed_members"] or u0["samples"] != rep["samples"]:
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
-    return LockCheck(not msgs, msgs, ver, cert)
+    return LockCheck(not msgs, msgs, ver, cert, why)
+
+
+def same_value(recorded: float, value: float, limit: float) -> bool:
+    """Whether a re-verified requirement value matches the recorded one (the tolerance of ``synth verify``)."""
+    lim = abs(limit) if math.isfinite(limit) else 0.0
+    tol = max(VERIFY_REL_TOL * max(abs(recorded), abs(value), lim), VERIFY_ABS_TOL)
+    return abs(recorded - value) <= tol
+
+
+def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> LockCheck:
+    """Re-check the committed certificate ``controllers_dir/<stem>.json`` of a spec (see :func:`check_certificate`)."""
+    spec_path = Path(spec_path)
+    lock = Path(controllers_dir) / f"{spec_path.stem}.json"
+    if not lock.is_file():
+        return LockCheck(False, [f"no certificate {lock}: run 'synth compile {spec_path}' and commit it"])
+    cert = read_certificate(lock)
+    res = check_certificate(load_problem(spec_path), cert)
+    res.messages = [m.replace(f"{cert.get('spec', 'the certificate')} was locked", f"{lock} was written")
+                    for m in res.messages]
+    return res
 
 
 def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> tuple[bool, list]:
@@ -98,3 +139,126 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
     """
     res = check_locked(spec_path, controllers_dir)
     return res.ok, res.messages
+
+
+def read_lock(path: str | Path) -> tuple[dict | None, str | None]:
+    """The committed lock at ``path``: ``(certificate, None)``, ``(None, None)`` when there is none, or
+    ``(None, why)`` when the file is not valid JSON or not a synth certificate (a successful compile replaces it)."""
+    path = Path(path)
+    if not path.exists():
+        return None, None
+    try:
+        return read_certificate(path), None
+    except InputError as exc:
+        return None, f"{exc}; it is replaced only by a successful compile"
+
+
+@dataclass
+class LockDecision:
+    """What a compile does with the committed lock, and why (recorded in ``build/<spec>/controller.json``)."""
+
+    action: str                       # "keep" (the file is not touched) or "write" (when the fresh verdict allows)
+    reason: str
+    changes: list = field(default_factory=list)   # "settling 0.56 -> 0.54 s" lines for a rewritten lock
+    regression: str | None = None     # the fresh design is worse than the committed one beyond the margin
+    committed_objective: float | None = None
+    fresh_objective: float | None = None
+    check: LockCheck | None = None
+
+    def to_dict(self) -> dict:
+        return {"action": self.action, "reason": self.reason, "changes": list(self.changes),
+                "engine_regression": self.regression, "margin": LOCK_MARGIN,
+                "committed_objective": self.committed_objective, "fresh_objective": self.fresh_objective}
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def decide_lock(problem: DesignProblem, committed: dict | None, fresh: dict, fresh_ver: Verification,
+                relock: bool = False, committed_error: str | None = None, fresh_uncertainty: list | None = None
+                ) -> LockDecision:
+    """Keep the committed lock or write the fresh certificate ``fresh`` (see the module docstring).
+
+    ``fresh_ver`` is the fresh design's verification; when the fresh controller is the committed
+    one to the last bit, it stands in for the lock's re-verification (same process, same inputs).
+    """
+    fresh_ok = fresh.get("verdict") in ("pass", "infeasible_as_expected")
+    f_obj = objective_value(problem, fresh_ver) if fresh_ver is not None else None
+    if committed is None:
+        reason = committed_error or "no lock was committed"
+        return LockDecision("write", reason, fresh_objective=f_obj)
+    if relock:
+        return LockDecision("write", "asked to (--relock)", changed_numbers(committed, fresh, problem.objective),
+                            fresh_objective=f_obj)
+    same = committed.get("controller") == fresh.get("controller")
+    check = check_certificate(problem, committed, fresh_ver if same else None,
+                              fresh_uncertainty if same else None)
+    if not check.ok:
+        return LockDecision("write", "the committed lock no longer holds: " + "; ".join(check.messages[:3]),
+                            changed_numbers(committed, fresh, problem.objective), fresh_objective=f_obj, check=check)
+    c_obj = objective_value(problem, check.verification)
+    dec = LockDecision("keep", "spec and plants unchanged and the committed design re-verified",
+                       committed_objective=c_obj, fresh_objective=f_obj, check=check)
+    what = f"{problem.objective} {_num(f_obj)} against the committed {_num(c_obj)}"
+    if not fresh_ok:
+        dec.regression = f"the fresh design's verdict is {fresh.get('verdict')} where the committed design passes"
+    elif _finite(c_obj) and _finite(f_obj):
+        scale = max(abs(c_obj), 1e-300)
+        if f_obj < c_obj - LOCK_MARGIN * scale:
+            dec.action, dec.reason = "write", f"the fresh design is better by more than {LOCK_MARGIN:.0%}: {what}"
+            dec.changes = changed_numbers(committed, fresh, problem.objective)
+        elif f_obj > c_obj + LOCK_MARGIN * scale:
+            dec.regression = (f"the fresh design is worse by more than {LOCK_MARGIN:.0%} ({what}, "
+                              f"{(f_obj / c_obj - 1) * 100:+.2f} %)")
+        else:
+            dec.reason += f"; the fresh design is within {LOCK_MARGIN:.0%} ({what})"
+    elif _finite(c_obj) and not _finite(f_obj):
+        dec.regression = f"the fresh design's {problem.objective} is {_num(f_obj)}, the committed {_num(c_obj)}"
+    elif _finite(f_obj) and not _finite(c_obj):
+        dec.action, dec.reason = "write", f"the fresh design has a finite objective: {what}"
+        dec.changes = changed_numbers(committed, fresh, problem.objective)
+    return dec
+
+
+def _num(x) -> str:
+    return f"{x:.6g}" if _finite(x) else str(x)
+
+
+_SUMMARY = (("settling_time_s_worst", "settling", "s"), ("overshoot_pct_worst", "overshoot", "%"),
+            ("rise_time_s_worst", "rise", "s"), ("phase_margin_deg_worst", "PM", "deg"))
+_PARAMS = ("Kc", "Kp", "Ki", "Kd", "T", "Ka", "b", "c", "q", "q_i", "observer_factor", "horizon", "rho", "sigma",
+           "disturbance_noise")
+
+
+def changed_numbers(old: dict, new: dict, objective: str = "fastest_settling", limit: int = 8) -> list:
+    """The few numbers that differ between two certificates: verdict, summary metrics, controller parameters.
+
+    Each as ``"name old -> new unit"`` (6 significant digits), differences below 1e-9 relative ignored.
+    """
+    out = []
+    if old.get("verdict") != new.get("verdict"):
+        out.append(f"verdict {old.get('verdict')} -> {new.get('verdict')}")
+
+    def differ(a, b) -> bool:
+        if _finite(a) and _finite(b):
+            return not math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+        return a != b
+
+    so = (old.get("verification") or {}).get("summary", {})
+    sn = (new.get("verification") or {}).get("summary", {})
+    for key, label, unit in _SUMMARY:
+        if key in so or key in sn:
+            a, b = so.get(key), sn.get(key)
+            if differ(a, b):
+                out.append(f"{label} {_num(a)} -> {_num(b)} {unit}")
+    co, cn = old.get("controller") or {}, new.get("controller") or {}
+    if co.get("type") != cn.get("type"):
+        out.append(f"family {co.get('type')} -> {cn.get('type')}")
+    for k in _PARAMS:
+        a, b = co.get(k), cn.get(k)
+        if (a is not None or b is not None) and not isinstance(a, (list, dict)) and differ(a, b):
+            out.append(f"{k} {_num(a)} -> {_num(b)}")
+    if not out and json.dumps(co, sort_keys=True) != json.dumps(cn, sort_keys=True):
+        out.append("controller realisation changed (parameters as before to 9 digits)")
+    return out[:limit]

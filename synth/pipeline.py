@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .certificate import certificate, trajectories_of, validate_certificate
+from .certificate import certificate, numerical_versions, trajectories_of, validate_certificate
 from .diagnosis import (PROOFS, apply_proofs, diagnose_conflicts, entailed, failed_settling, limit_section,
                         load_limit_cache, reachability_proofs, settling_proofs, step_bounds, verdict)
 from .families import get_family
 from .families.base import Tightening
 from .jsonio import dumps, to_plain
-from .lock import LockCheck, check_locked, verify_locked
+from .lock import LockCheck, LockDecision, check_locked, decide_lock, read_lock, verify_locked
 from .problem import DesignProblem
 from .report.outputs import CompileResult, write_compiled
 from .spec.load import load_problem
@@ -41,15 +41,21 @@ class SolveOutcome:
     trajectories: list
     messages: list
     figures: dict | None = None  # PNG bytes by file name, drawn where the solve ran
+    lock: LockDecision | None = None  # what to do with the committed lock (None: no lock is kept for this compile)
 
 
 def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bool = True,
-                  executor=None, limit_cache: dict | None = None, figures: bool = False) -> SolveOutcome:
+                  executor=None, limit_cache: dict | None = None, figures: bool = False,
+                  lock: tuple | None = None, relock: bool = False) -> SolveOutcome:
     """Design, verify, diagnose and certify one problem; pure (reads and writes no files).
 
     This is the unit of work a batch compile ships to a process pool or a Dask worker.
     ``limit_cache`` holds physical-limit bounds already computed (by key); ``physical_limit``
     False bounds only the steps whose settling failed (where a proof could excuse it).
+    ``lock`` is the committed lock as :func:`synth.lock.read_lock` returns it, ``(certificate
+    or None, error or None)``; when given, :func:`synth.lock.decide_lock` decides whether the
+    fresh design replaces it, and when the lock is kept the outcome is the committed design,
+    re-verified (its CSVs and plots), so that ``build/`` and the lock always agree.
     """
     t0 = time.perf_counter()
     proofs = reachability_proofs(problem)
@@ -102,17 +108,35 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
                  f"{u['requirement']['limit']:g} ({u['passed_members']}/{u['samples']} members pass)"
                  for u in unc if not u["passed"]]
     cert = to_plain(cert)
+    cert["versions"] = numerical_versions()
     trajectories = trajectories_of(ver)
+    messages = list(dict.fromkeys(messages))
+    decision = None
+    if lock is not None:
+        decision = decide_lock(problem, lock[0], cert, ver, relock, lock[1], unc)
+        if decision.action == "keep":
+            cert, trajectories, messages = _kept(lock[0], decision, cert)
+        cert["lock"] = to_plain(decision.to_dict())
     drawn = None
     if figures:
         from .report.plots import render_plots
         drawn = render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
-    return SolveOutcome(cert, trajectories, list(dict.fromkeys(messages)), drawn)
+    return SolveOutcome(cert, trajectories, messages, drawn, decision)
+
+
+def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
+    """The committed design as this compile's outcome: its certificate with this run's build-only fields,
+    the re-verified trajectories, and the messages of its verdict."""
+    cert = json.loads(json.dumps(committed))
+    for k in ("timing", "versions"):
+        cert[k] = fresh[k]
+    messages = decision.check.why + [d["message"] for d in cert.get("diagnosis", []) if d["requirement"] not in PROOFS]
+    return cert, trajectories_of(decision.check.verification), list(dict.fromkeys(messages))
 
 
 def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
                  log=lambda s: None, report: bool = True, physical_limit: bool = True,
-                 executor=None) -> CompileResult:
+                 executor=None, relock: bool = False) -> CompileResult:
     """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
 
     ``report`` writes plots and HTML/Markdown; ``physical_limit`` adds the LP bound on
@@ -122,12 +146,16 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
 
     The lock certificate ``controllers_dir/<stem>.json`` is written only when the verdict
     is ``pass`` or ``infeasible_as_expected``, so a failed compile never replaces the last
-    good controller.
+    good controller; a committed lock that still holds is kept byte for byte unless the
+    fresh design is better by more than :data:`synth.lock.LOCK_MARGIN` or ``relock`` is set
+    (:func:`synth.lock.decide_lock`).
 
     Returns
     -------
     CompileResult
     """
     problem = load_problem(path)
-    outcome = solve_problem(problem, log, physical_limit, executor, load_limit_cache(controllers_dir), report)
+    lock = read_lock(Path(controllers_dir) / f"{Path(path).stem}.json") if controllers_dir is not None else None
+    outcome = solve_problem(problem, log, physical_limit, executor, load_limit_cache(controllers_dir), report,
+                            lock, relock)
     return write_compiled(path, problem, outcome, out_dir, controllers_dir, report)

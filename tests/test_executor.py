@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 from distributed import LocalCluster
 
+from synth.certificate import BUILD_ONLY
 from synth.cli import main
 from synth.executor import open_executor, project_config
 from synth.robust import robustness_report
@@ -13,9 +14,9 @@ SPECS = ["specs/ipmc3-position-lqr.yaml", "tests/data/small-pid.yaml"]
 
 
 def _untimed(x):
-    """A certificate without its timings (build-only, and the only part allowed to depend on where it ran)."""
+    """A certificate without its build-only fields (timings and versions may depend on where it ran)."""
     assert "wall" not in json.dumps({k: v for k, v in x.items() if k != "timing"})
-    return {k: v for k, v in x.items() if k not in ("timing", "other_designs")}
+    return {k: v for k, v in x.items() if k not in BUILD_ONLY}
 
 
 @pytest.fixture(scope="module")
@@ -24,18 +25,19 @@ def cluster():
         yield c
 
 
-def test_monte_carlo_on_dask_equals_local(cluster):
+def test_monte_carlo_on_dask_equals_local(cluster, same_numbers):
     local = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7)
     with open_executor(dask=cluster) as ex:
         assert ex.kind == "dask" and ex.workers == 2
         remote = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7, executor=ex)
     with open_executor(jobs=2) as ex:
         pooled = robustness_report("specs/ipmc1-position-pid.yaml", "controllers", "gain", 0.2, 60, 7, executor=ex)
-    assert remote == local == pooled
+    same_numbers(remote, local)
+    same_numbers(pooled, local)
     assert 0 < local["passed_members"] < 60  # a set that separates members, so the equality means something
 
 
-def test_batch_compile_on_dask_writes_the_same_certificates(cluster, tmp_path, capsys):
+def test_batch_compile_on_dask_writes_the_same_certificates(cluster, tmp_path, capsys, same_numbers, same_csv):
     common = ["--no-report", "--no-physical-limit", "--no-lock"]
     assert main(["compile", *SPECS, "--out", str(tmp_path / "local"), "--jobs", "1", *common]) == 0
     assert main(["compile", *SPECS, "--out", str(tmp_path / "dask"), "--dask", cluster.scheduler_address, *common]) == 0
@@ -45,9 +47,10 @@ def test_batch_compile_on_dask_writes_the_same_certificates(cluster, tmp_path, c
         stem = Path(spec).stem
         a = json.loads((tmp_path / "local" / stem / "controller.json").read_text())
         b = json.loads((tmp_path / "dask" / stem / "controller.json").read_text())
-        assert a["passed"] and _untimed(a) == _untimed(b)
+        assert a["passed"]
+        same_numbers(_untimed(a), _untimed(b))
         for sc in a["verification"]["scenarios"]:
-            assert (tmp_path / "local" / stem / sc["csv"]).read_text() == (tmp_path / "dask" / stem / sc["csv"]).read_text()
+            same_csv(tmp_path / "local" / stem / sc["csv"], tmp_path / "dask" / stem / sc["csv"])
 
 
 def test_config_key_and_unreachable_scheduler(tmp_path, monkeypatch, capsys):

@@ -2,11 +2,13 @@
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+from synth.certificate import BUILD_ONLY
 from synth.cli import main
 from synth.pipeline import compile_spec, verify_locked
 from synth.plant.library import load_plant
@@ -43,7 +45,10 @@ def test_certificate_has_the_contract_fields(small):
     # the lock holds nothing machine-dependent: timings stay in build/
     assert "timing" not in lock and "other_designs" not in lock
     assert "wall_s" not in json.dumps(lock)
-    assert {k: v for k, v in c.items() if k not in ("timing", "other_designs")} == lock
+    assert {k: v for k, v in c.items() if k not in BUILD_ONLY} == lock
+    # build/ records the numerical packages the numbers were computed with; the lock does not
+    assert c["versions"]["numpy"] == np.__version__ and "versions" not in lock
+    assert c["lock"]["action"] == "write" and c["lock"]["reason"] == "no lock was committed"
 
 
 def test_csv_resimulated_from_the_published_plant_reproduces_y(small):
@@ -148,3 +153,96 @@ def test_an_expectation_never_talks_a_failure_into_passing(spec, tmp_path, capsy
     assert c["verdict"] == "fail" and not c["expected_infeasible_ok"]
     xml = (tmp_path / "j.xml").read_text()
     assert 'failures="0"' not in xml.split("<testsuite ")[1]
+
+
+# --- the lock is pinned (synth.lock.decide_lock) ----------------------------------------------------------
+
+def _lock_dir(small, tmp_path):
+    _, d = small
+    ctl = tmp_path / "controllers"
+    ctl.mkdir()
+    shutil.copy(d / "controllers" / "small-pid.json", ctl / "small-pid.json")
+    return ctl
+
+
+def test_a_changed_spec_rewrites_the_lock_and_prints_the_numbers_that_changed(small, tmp_path, capsys):
+    ctl = _lock_dir(small, tmp_path)
+    old = json.loads((ctl / "small-pid.json").read_text())
+    spec = tmp_path / "small-pid.yaml"
+    spec.write_text(Path("tests/data/small-pid.yaml").read_text().replace("overshoot_max: 20 %", "overshoot_max: 1 %"))
+    code = main(["compile", str(spec), "--out", str(tmp_path / "b"), "--controllers", str(ctl), "--no-report"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    new = json.loads((ctl / "small-pid.json").read_text())
+    assert new["spec_sha256"] != old["spec_sha256"] and new["controller"] != old["controller"]
+    line = next(ln for ln in out.splitlines() if "small-pid.json rewritten" in ln)
+    assert "spec" in line and "changed" in line
+    # the printed numbers are the certificates' numbers, old -> new
+    o, n = old["verification"]["summary"]["overshoot_pct_worst"], new["verification"]["summary"]["overshoot_pct_worst"]
+    assert f"overshoot {o:.6g} -> {n:.6g} %" in line
+    assert f"Kp {old['controller']['Kp']:.6g} -> {new['controller']['Kp']:.6g}" in line
+
+
+def test_relock_rewrites_a_lock_that_would_be_kept(small, tmp_path, capsys):
+    ctl = _lock_dir(small, tmp_path)
+    before = (ctl / "small-pid.json").read_text()
+    (ctl / "small-pid.json").write_text(before.replace("\n", "\n ", 3))  # same meaning, other bytes
+    code = main(["compile", "tests/data/small-pid.yaml", "--out", str(tmp_path / "b"), "--controllers", str(ctl),
+                 "--no-report"])
+    out = capsys.readouterr().out
+    assert code == 0 and "small-pid.json kept" in out
+    assert (ctl / "small-pid.json").read_text() == before.replace("\n", "\n ", 3)
+    code = main(["compile", "tests/data/small-pid.yaml", "--out", str(tmp_path / "b"), "--controllers", str(ctl),
+                 "--no-report", "--relock"])
+    out = capsys.readouterr().out
+    assert code == 0 and "small-pid.json rewritten (asked to (--relock))" in out
+    assert (ctl / "small-pid.json").read_text() == before
+
+
+@pytest.mark.parametrize("content", ["{not json", '{"spec": "x"}\n', "[1, 2]\n"])
+def test_a_lock_that_is_not_a_certificate_is_named_and_replaced_only_by_a_successful_compile(tmp_path, capsys,
+                                                                                           content):
+    ctl = tmp_path / "controllers"
+    ctl.mkdir()
+    for stem in ("small-pid", "impossible-pid"):
+        (ctl / f"{stem}.json").write_text(content)
+    code = main(["compile", "tests/data/impossible-pid.yaml", "--out", str(tmp_path / "b"), "--controllers", str(ctl),
+                 "--no-report"])
+    out = capsys.readouterr().out
+    assert code == 1 and (ctl / "impossible-pid.json").read_text() == content
+    assert f"{ctl / 'impossible-pid.json'}" in out and "not replaced" in out
+    code = main(["compile", "tests/data/small-pid.yaml", "--out", str(tmp_path / "b"), "--controllers", str(ctl),
+                 "--no-report"])
+    out = capsys.readouterr().out
+    assert code == 0 and "small-pid.json rewritten" in out and str(ctl / "small-pid.json") in out
+    assert json.loads((ctl / "small-pid.json").read_text())["verdict"] == "pass"
+
+
+def test_a_fresh_design_worse_than_the_lock_is_an_engine_regression_and_the_lock_stays(small):
+    from synth.certificate import design_from_certificate
+    from synth.lock import LOCK_MARGIN, decide_lock
+    from synth.spec.load import load_problem
+    from synth.verify.verifier import verify
+    res, d = small
+    committed = json.loads((d / "controllers" / "small-pid.json").read_text())
+    problem = load_problem("tests/data/small-pid.yaml")
+    base = design_from_certificate(committed, problem)
+    # the same controller at half its gain: a slower design than the committed one
+    slow_ctl = json.loads(json.dumps(committed["controller"]))
+    ss = slow_ctl["state_space"]
+    ss["C"] = [0.5 * c for c in ss["C"]]
+    ss["D"] = [0.5 * v for v in ss["D"]] if isinstance(ss["D"], list) else 0.5 * ss["D"]
+    slow = design_from_certificate(dict(committed, controller=slow_ctl), problem)
+    v_slow, v_base = verify(problem, slow), verify(problem, base)
+    fresh = dict(committed, controller=slow_ctl, verdict="pass" if v_slow.passed else "fail")
+    dec = decide_lock(problem, committed, fresh, v_slow)
+    assert dec.action == "keep" and dec.regression, dec
+    if v_slow.passed:
+        assert dec.fresh_objective > dec.committed_objective * (1 + LOCK_MARGIN)
+    # the same design, verified afresh: kept, no regression
+    dec = decide_lock(problem, committed, committed, v_base)
+    assert dec.action == "keep" and dec.regression is None
+    # a fresh design better by more than the margin replaces the lock: the committed one is the slow one here
+    slow_cert = json.loads(json.dumps(committed))
+    slow_cert["controller"] = slow_ctl
+    assert decide_lock(problem, slow_cert, committed, v_base).action in ("write",)

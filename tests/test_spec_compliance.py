@@ -3,14 +3,22 @@
 The full recompilation is `make compile`; here every lock in controllers/ is re-checked by
 synth (`verify_locked`: the controller rebuilt from the certificate and verified again) and,
 independently of synth, by tests/independent. One spec per family, a declared-infeasible
-one and a multi-plant one are compiled afresh and must give the committed design.
+one and a multi-plant one are compiled afresh against their committed locks with every
+floating-point number moved by a few units in the last place -- what another machine's
+rounding does to a lock: compile must keep each lock byte for byte (it still verifies, and
+the fresh design is within the lock margin of it), the fresh design must be no worse than
+the committed one beyond that margin (an engine regression fails here), and the moved lock
+must pass `synth verify`. One spec per family is also compiled against its lock moved by
+1e-10 relative.
 """
 import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from synth.lock import LOCK_MARGIN
 from synth.pipeline import compile_spec, verify_locked
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,24 +42,75 @@ def test_committed_certificate_still_verifies(spec):
     assert ok, msgs
 
 
+ONE_PER_FAMILY = ["ipmc2-force-pid", "ipmc-position-ct-lqr", "ipmc3-position-mpc"]
+
+
+def moved(obj, how: str):
+    """Every finite nonzero float of a JSON document moved: ``ulp`` by three units in the last place, ``rel`` by 1e-10."""
+    if isinstance(obj, float) and math.isfinite(obj) and obj != 0.0:
+        if how == "ulp":
+            return float(np.nextafter(np.nextafter(np.nextafter(obj, math.inf), math.inf), math.inf))
+        return obj * (1.0 + 1e-10)
+    if isinstance(obj, dict):
+        return {k: moved(v, how) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [moved(v, how) for v in obj]
+    return obj
+
+
+def _compile_against_moved_locks(out: Path, stems, how: str) -> dict:
+    ctl = out / "controllers"
+    ctl.mkdir(parents=True)
+    for s in stems:
+        (ctl / f"{s}.json").write_text(json.dumps(moved(LOCKS[s], how), indent=2) + "\n")
+    before = {s: (ctl / f"{s}.json").read_bytes() for s in stems}
+    res = {s: compile_spec(f"specs/{s}.yaml", out / "build", ctl, report=False) for s in stems}
+    return {s: (res[s], before[s], ctl) for s in stems}
+
+
 @pytest.fixture(scope="module")
 def fresh(tmp_path_factory):
-    out = tmp_path_factory.mktemp("compliance")
-    return {s: compile_spec(f"specs/{s}.yaml", out / "build", out / "controllers", report=False) for s in COMPILED}
+    return _compile_against_moved_locks(tmp_path_factory.mktemp("compliance"), COMPILED, "ulp")
+
+
+@pytest.fixture(scope="module")
+def fresh_rel(tmp_path_factory):
+    return _compile_against_moved_locks(tmp_path_factory.mktemp("compliance-rel"), ONE_PER_FAMILY, "rel")
+
+
+def _kept_and_verified(item, stem):
+    res, before, ctl = item
+    assert res.ok and res.certificate["verdict"] == LOCKS[stem]["verdict"]
+    assert res.lock is not None and res.lock.action == "keep", res.lock and res.lock.reason
+    assert not res.lock_written and (ctl / f"{stem}.json").read_bytes() == before
+    ok, msgs = verify_locked(f"specs/{stem}.yaml", ctl)
+    assert ok, msgs
+    # build/ shows the committed (moved) design, re-verified: its certificate is the lock plus build-only fields
+    build = json.loads((ctl.parent / "build" / stem / "controller.json").read_text())
+    assert build["controller"] == json.loads(before)["controller"] and build["lock"]["action"] == "keep"
+    assert build["versions"]["numpy"] == np.__version__
 
 
 @pytest.mark.parametrize("stem", COMPILED)
-def test_a_fresh_compile_gives_the_committed_design(fresh, stem):
-    res = fresh[stem]
-    lock = LOCKS[stem]
-    assert res.ok and res.certificate["verdict"] == lock["verdict"]
-    a, b = res.certificate["verification"]["summary"], lock["verification"]["summary"]
-    for k in ("settling_time_s_worst", "overshoot_pct_worst", "phase_margin_deg_worst"):
-        x, y = a[k], b[k]
-        if isinstance(x, (int, float)) and isinstance(y, (int, float)) and math.isfinite(x) and math.isfinite(y):
-            assert x == pytest.approx(y, rel=1e-6), k
-        else:
-            assert x == y, k
+def test_compile_keeps_a_lock_moved_by_a_few_ulps_and_it_verifies(fresh, stem):
+    _kept_and_verified(fresh[stem], stem)
+
+
+@pytest.mark.parametrize("stem", ONE_PER_FAMILY)
+def test_compile_keeps_a_lock_moved_by_1e_10_and_it_verifies(fresh_rel, stem):
+    _kept_and_verified(fresh_rel[stem], stem)
+
+
+@pytest.mark.parametrize("stem", COMPILED)
+def test_the_fresh_design_is_no_worse_than_the_committed_one(fresh, stem):
+    """The engine regression check: today's engine must reach the committed objective within the lock margin."""
+    d = fresh[stem][0].lock
+    assert d.regression is None, d.regression
+    c, f = d.committed_objective, d.fresh_objective
+    if math.isfinite(c):
+        assert f <= c * (1 + LOCK_MARGIN), (f, c)
+    else:
+        assert not math.isfinite(f)
 
 
 def test_shared_specs_name_every_finger():

@@ -26,6 +26,8 @@ class CompileResult:
     certificate: dict
     messages: list
     out_dir: Path | None = None
+    lock: object = None  # the synth.lock.LockDecision this compile took (None: no lock directory)
+    lock_written: bool = False
 
     @property
     def ok(self) -> bool:
@@ -51,9 +53,12 @@ def write_compiled(path: str | Path, problem, outcome, out_dir: str | Path = "bu
         cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
     out = Path(out_dir) / path.stem
     _write_outputs(out, cert, outcome.trajectories, problem.plant, report, outcome.figures)
-    res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, outcome.messages, out)
-    if controllers_dir is not None and res.ok:
+    res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, outcome.messages, out,
+                        outcome.lock)
+    kept = outcome.lock is not None and outcome.lock.action == "keep"
+    if controllers_dir is not None and res.ok and not kept:  # a kept lock is not touched: byte for byte
         write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", lock_certificate(cert))
+        res.lock_written = True
     return res
 
 
@@ -65,9 +70,9 @@ def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:
             continue
         try:
             c = json.loads(f.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
             continue
-        if c.get("plant") == plant and "verification" in c:
+        if isinstance(c, dict) and c.get("plant") == plant and "verification" in c:
             out.append({"spec": c.get("spec"), "family": c.get("controller", {}).get("type"), "passed": c.get("passed"),
                         **c["verification"].get("summary", {})})
     return out

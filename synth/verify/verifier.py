@@ -22,7 +22,7 @@ from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
 from ..sim.closedloop import at_limit, closed_loop_matrices, simulate
 
 __all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario", "requirement_check",
-           "passes_unexcused"]
+           "passes_unexcused", "objective_value"]
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,40 @@ def passes_unexcused(problem: DesignProblem, ver: Verification) -> bool:
             if not r.passed and (base, s.plant, r.step, r.name) not in problem.excused:
                 return False
     return all(r.passed for r in ver.frequency_requirements)
+
+
+def objective_value(problem: DesignProblem, ver: Verification) -> float:
+    """The spec's objective, evaluated on a verified design by the definitions the engine minimises.
+
+    ``fastest_settling``: the worst settling time (s) over every step that no proof excuses;
+    ``effort``: the largest applied |u| (V); ``iae``, ``itae``, ``ise``: the integral of |e|,
+    t |e| or e^2 from each scenario's first reference event, summed over scenarios (the
+    engine's ``_accumulate``). A run that diverged gives ``inf``.
+    """
+    if problem.objective == "fastest_settling":
+        vals = [r.value for s in ver.scenarios for r in s.requirements
+                if r.name == "settling_time" and r.excused_by is None]
+        if not vals:
+            vals = [st["settling_time_s"] for s in ver.scenarios for st in s.metrics["steps"]]
+            vals = [math.inf if isinstance(v, str) else float(v) for v in vals]
+        return float(max(vals)) if vals else math.nan
+    if problem.objective == "effort":
+        return float(max(np.max(np.abs(s.u)) for s in ver.scenarios))
+    spec_of = {sc.name: sc for sc in problem.scenarios}
+    total = 0.0
+    for s in ver.scenarios:
+        sc = spec_of[s.name.split("@")[0]]
+        first = int(np.searchsorted(s.t, min(ev.at_s for ev in sc.events) - 1e-9))
+        e = s.r[first:] - s.y[first:]
+        tt = s.t[first:] - s.t[first]
+        if problem.objective == "itae":
+            v = np.sum(tt * np.abs(e)) * problem.Ts
+        elif problem.objective == "iae":
+            v = np.sum(np.abs(e)) * problem.Ts
+        else:  # ise
+            v = np.sum(e * e) * problem.Ts
+        total += float(v) if np.isfinite(v) else math.inf
+    return total
 
 
 def simulate_scenario(problem: DesignProblem, design: Design, sc):

@@ -59,7 +59,7 @@ def test_batch_equals_single_runs_and_pads_orders():
     y, u, _ = simulate_batch([tf_to_ss(p1.num, p1.den), tf_to_ss(p3.num, p3.den)], C, r, u_limits=(-3, 3))
     for i, p in enumerate((p1, p3)):
         single = simulate(tf_to_ss(p.num, p.den), C, t, r, u_limits=(-3, 3))
-        assert np.array_equal(single.y, y[i])
+        np.testing.assert_allclose(single.y, y[i], rtol=1e-12, atol=1e-15)  # two code paths: not bit for bit
 
 
 def test_measurement_noise_is_seeded_and_enters_the_error_only():
