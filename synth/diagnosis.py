@@ -287,6 +287,11 @@ def diagnose_conflicts(problem: DesignProblem, design, ver, synthesize, verify, 
     """
     out = []
     failed = sorted({r.name for _, r in ver.failures() if r.name in _REQ_FIELD})
+
+    def values_of(v, name):
+        return [r for s in v.scenarios for r in s.requirements if r.name == name] + \
+               [r for r in v.frequency_requirements if r.name == name]
+
     for name in failed:
         relaxed = _without(problem, name)
         try:
@@ -295,10 +300,19 @@ def diagnose_conflicts(problem: DesignProblem, design, ver, synthesize, verify, 
             out.append({"requirement": "conflict", "relaxed": name, "message": f"re-solve without {name} failed: {exc}"})
             continue
         v = verify(problem, d)
-        others = [f"{s}: {r.name}" for s, r in v.failures() if r.name != name]
-        vals = [r for s in v.scenarios for r in s.requirements if r.name == name] + \
-               [r for r in v.frequency_requirements if r.name == name]
-        worst = max(vals, key=lambda r: -r.slack) if vals else None
+        # every value reported is one of a verified design: the re-solve's, or the design itself when it
+        # already meets every other requirement and its value of R is the better one
+        candidates = [(v, [f"{s}: {r.name}" for s, r in v.failures() if r.name != name])]
+        if not [1 for _, r in ver.failures() if r.name != name]:
+            candidates.append((ver, []))
+        best = None
+        for cv, others in candidates:
+            vals = values_of(cv, name)
+            worst = max(vals, key=lambda r: -r.slack) if vals else None
+            key = (bool(others), -(worst.slack if worst is not None else -math.inf))
+            if best is None or key < best[0]:
+                best = (key, others, worst)
+        _, others, worst = best
         entry = {"requirement": "conflict", "relaxed": name, "others_hold": not others,
                  "best_value": worst.value if worst else None, "limit": worst.limit if worst else None,
                  "unit": worst.unit if worst else None}
@@ -307,8 +321,9 @@ def diagnose_conflicts(problem: DesignProblem, design, ver, synthesize, verify, 
                                 f"{name} found is {worst.value:.4g} {worst.unit} against the limit {worst.limit:g} "
                                 "(the best the search found, not a proof)")
         else:
+            shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
             entry["message"] = (f"without {name} the design still fails {len(others)} other requirement(s) "
-                                f"({', '.join(others[:3])}): the conflict involves more than {name}")
+                                f"({shown}): the conflict involves more than {name}")
         log("  diagnosis: " + entry["message"])
         out.append(entry)
     if not design.solver.get("success", True):

@@ -31,6 +31,27 @@ def _where(data, spath: str, loc: tuple) -> str:
     return f"{p.file}:{p.line}" if p.line is not None else p.file
 
 
+def _as_given(cfg, name: str, lower: float, upper: float) -> dict:
+    """One search coordinate; a fixed one as the parameter the spec gives (``sigma fixed at 0``, ``horizon 50``),
+    not as its coordinate (``log10 sigma``, ``horizon index``)."""
+    v = {"name": name, "lower": lower, "upper": upper, "fixed": bool(lower == upper)}
+    if not v["fixed"]:
+        return v
+    if name.startswith("log10 "):
+        param = name[len("log10 "):]
+        given = getattr(getattr(cfg, "weights", None), param, None)
+        if given is None:
+            given = getattr(cfg, param, None)
+        if isinstance(given, (int, float)):
+            v.update(parameter=param, value=float(given))
+        else:
+            v.update(parameter=param, value=10.0 ** lower)
+    elif name == "horizon index":
+        hs = cfg.horizon if isinstance(cfg.horizon, list) else [cfg.horizon]
+        v.update(parameter="horizon", value=float(hs[int(round(lower))]))
+    return v
+
+
 def explain(path: str | Path) -> dict:
     """The compiled form of the spec at ``path`` (see the module docstring).
 
@@ -49,8 +70,7 @@ def explain(path: str | Path) -> dict:
     from .families import get_family
     fam = get_family(cfg.family)
     names, lo, hi = fam.space(problem)
-    variables = [{"name": n, "lower": float(a), "upper": float(b), "fixed": bool(a == b)}
-                 for n, a, b in zip(names, lo, hi)]
+    variables = [_as_given(cfg, n, float(a), float(b)) for n, a, b in zip(names, lo, hi)]
     ctl_line = _where(data, spath, ("controller",))
     ev = BatchEvaluator(problem)
     sc_index = {sc.name: i for i, sc in enumerate(spec.scenarios)}
@@ -67,8 +87,8 @@ def explain(path: str | Path) -> dict:
                 line = _where(data, spath, ("requirements", req.field))
         elif req.field:
             line = _where(data, spath, ("requirements", req.field))
-        else:
-            line = _where(data, spath, ("requirements",))
+        else:  # stability: no spec line asks for it, every design is held to it
+            line = f"{spath} (always)"
         step = None
         if c.scenario is not None and c.step is not None:
             w = problem.scenarios[sc_index[c.scenario]].windows[c.step]
@@ -84,8 +104,9 @@ def explain(path: str | Path) -> dict:
                        "stability from the full closed-loop realisation; margins over every crossover on a grid "
                        "that follows the plant's and the controller's roots", "source": spath},
         {"check": "physical limit on settling", "definition": "LP + bisection per step (design-independent, cached); "
-                  "a proof when settling by the requirement is impossible", "source": _where(data, spath,
-                                                                                           ("requirements",))},
+                  "a proof when settling by the requirement is impossible",
+         "source": _where(data, spath, ("requirements", "settling_time_max"))
+         if problem.requirements.settling_time_max is not None else f"{spath} (every step)"},
     ]
     for i, u in enumerate(spec.uncertainty):
         checks.append({"check": f"uncertainty set {u.label}", "definition": f"{u.samples} members ({u.perturb}), "
@@ -110,8 +131,11 @@ def explain_text(x: dict) -> str:
     lines = [f"{x['spec']}: {x['family']} controller ({x['controller_source']}), designed on "
              f"{', '.join(x['members'])}", "", "decision variables (search coordinates):"]
     for v in x["variables"]:
-        lines.append(f"  {v['name']:36s} " + (f"fixed at {v['lower']:.6g}" if v["fixed"]
-                                             else f"in [{v['lower']:.6g}, {v['upper']:.6g}]"))
+        if "parameter" in v:
+            lines.append(f"  {v['parameter']:36s} fixed at {v['value']:.6g}")
+        else:
+            lines.append(f"  {v['name']:36s} " + (f"fixed at {v['lower']:.6g}" if v["fixed"]
+                                                 else f"in [{v['lower']:.6g}, {v['upper']:.6g}]"))
     o = x["objective"]
     lines += ["", f"objective ({o['source']}): {o['definition']}", f"merit: {x['merit']}", "",
               f"terms the search scores ({len(x['terms'])}; each also a check of the verification):"]

@@ -1,5 +1,6 @@
 """CLI contracts of `synth plants`, `synth analyze` and `synth schema`."""
 import json
+import re
 
 import pytest
 
@@ -128,15 +129,30 @@ def test_explain_traces_every_term_to_its_spec_line(capsys):
     assert len(x["terms"]) == len(BatchEvaluator(load_problem("specs/ipmc1-position-pid.yaml")).columns)
     text = open("specs/ipmc1-position-pid.yaml").read().splitlines()
     for t in x["terms"]:
+        if t["requirement"] == "closed_loop_stable":  # asked by no line: every design is held to it
+            assert t["source"] == "specs/ipmc1-position-pid.yaml (always)"
+            continue
         path, line = t["source"].rsplit(":", 1)
         assert path == "specs/ipmc1-position-pid.yaml"
         src = text[int(line) - 1]
-        if t["requirement"] not in ("closed_loop_stable",):
-            field = {"phase_margin": "phase_margin_min", "peak_sensitivity": "peak_sensitivity_max",
-                     "crossover": "crossover_max", "zero_steady_state_error": "zero_steady_state_error",
-                     "tracking_error": "tracking_error_max"}.get(t["requirement"], t["requirement"] + "_max")
-            assert field in src, (t, src)
+        field = {"phase_margin": "phase_margin_min", "peak_sensitivity": "peak_sensitivity_max",
+                 "crossover": "crossover_max", "zero_steady_state_error": "zero_steady_state_error",
+                 "tracking_error": "tracking_error_max"}.get(t["requirement"], t["requirement"] + "_max")
+        assert field in src, (t, src)
     names = [v["name"] for v in x["variables"]]
     assert "saturated-mode factor" in names and x["objective"]["name"] == "fastest_settling"
+    limit = next(c for c in x["checks"] if c["check"] == "physical limit on settling")
+    assert "settling_time_max" in text[int(limit["source"].rsplit(":", 1)[1]) - 1]
+
+
+def test_explain_prints_fixed_parameters_as_the_spec_gives_them(capsys, tmp_path):
+    spec = tmp_path / "mpc.yaml"
+    src = open("specs/ipmc3-position-mpc.yaml").read()
+    assert "sigma: [1e-4, 1]" in src
+    spec.write_text(src.replace("sigma: [1e-4, 1]", "sigma: 0").replace("horizon: [25, 50]", "horizon: 50"))
+    assert main(["explain", str(spec)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^  sigma +fixed at 0$", out, re.M) and re.search(r"^  horizon +fixed at 50$", out, re.M)
+    assert re.search(r"^  q +fixed at 1$", out, re.M) and "log10 sigma" not in out and "horizon index" not in out
     assert main(["explain", "specs/ipmc1-position-pid.yaml"]) == 0
     assert "decision variables" in capsys.readouterr().out

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
 
-__all__ = ["render_plots", "sequence_plot", "position_sequence_plot"]
+__all__ = ["render_plots", "sequence_plot", "position_sequence_plot", "wrapped_phase_deg"]
 
 
 def _load_csv(path: Path) -> np.ndarray:
@@ -143,13 +143,29 @@ def _loop(cert, plant):
     return f, loop_response(num, den, f, plant.Ts)
 
 
+def wrapped_phase_deg(L: np.ndarray) -> np.ndarray:
+    """Phase of a frequency response in degrees, wrapped to (-360, 0]; NaN where it wraps, so no line joins the jump.
+
+    A loop gain's phase is read against -180 deg (the point -1): in (-360, 0] every phase
+    crossover sits at -180 deg and a lagging loop never shows as +175 deg.
+    """
+    deg = np.degrees(np.unwrap(np.angle(np.asarray(L))))
+    w = deg - 360.0 * np.ceil(deg / 360.0)
+    w = np.where(w <= -360.0, w + 360.0, w)  # ceil's rounding at exact multiples
+    out = w.astype(float)
+    jump = np.flatnonzero(np.abs(np.diff(w)) > 180.0)
+    out[jump] = np.nan  # break the line before each wrap
+    return out
+
+
 def _bode_plot(cert, plant, out: Path):
     f, L = _loop(cert, plant)
     fr = cert["verification"]["frequency"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.semilogx(f, 20 * np.log10(np.abs(L)), "C0")
     a1.axhline(0, color="k", lw=0.6)
-    a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "C0")
+    a2.semilogx(f, wrapped_phase_deg(L), "C0")
+    a2.set_ylim(-365, 5)
     for ax in (a1, a2):
         if plant.band_hz is not None:
             ax.axvspan(*plant.band_hz, color="C2", alpha=0.12, label="identified band")
@@ -164,6 +180,7 @@ def _bode_plot(cert, plant, out: Path):
     for p in fr.get("phase_crossovers", []):
         right = p["hz"] > f[-1] / 3  # near Nyquist: write the label to the left so that it stays in the figure
         a2.annotate(f"GM {p['gain_margin_db']:.1f} dB", (p["hz"], -180), fontsize=7, ha="right" if right else "left")
+    a2.set_yticks([-360, -270, -180, -90, 0])
     a1.set_ylabel("|L| (dB)")
     a2.set_ylabel("phase of L (deg)")
     a2.set_xlabel("frequency (Hz)")

@@ -4,6 +4,7 @@ import re
 import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 
+import numpy as np
 import pytest
 
 from synth.cli import main
@@ -104,3 +105,22 @@ def test_report_regenerates_from_certificate(built, capsys):
 def test_report_of_missing_directory_is_input_error(tmp_path, capsys):
     assert main(["report", str(tmp_path / "nothing")]) == 2
     assert "no controller.json" in capsys.readouterr().err
+
+
+def test_bode_phase_is_wrapped_to_minus_360_0_without_joining_the_jumps():
+    from synth.report.plots import wrapped_phase_deg
+    import control
+    # an integrator with a lag and a delay: the phase starts near -90 deg and falls through -360 deg
+    G = control.tf([1.0], [1.0, 1.0, 0.0]) * control.tf(*control.pade(0.5, 8))
+    f = np.logspace(-2, 1.2, 400)
+    L = G(2j * np.pi * f)
+    w = wrapped_phase_deg(L)
+    ok = np.isfinite(w)
+    assert np.all((w[ok] > -360.0) & (w[ok] <= 0.0))
+    # the wrapped phase is the true phase modulo 360 deg (python-control's own phase, unwrapped)
+    ref = np.degrees(np.unwrap(np.angle(L)))
+    assert np.allclose(np.mod(w[ok] - ref[ok] + 180.0, 360.0) - 180.0, 0.0, atol=1e-9)
+    w0 = 2 * np.pi * f[0]
+    assert w[0] == pytest.approx(-90.0 - np.degrees(np.arctan(w0) + 0.5 * w0), abs=1e-3)
+    # a NaN at each wrap, and only there
+    assert np.sum(~ok) == np.sum(np.diff(np.ceil(ref / 360.0)) != 0) >= 1
