@@ -51,10 +51,22 @@ def _worst_phase_margin(ver: Verification):
     return min(vals) if vals else None
 
 
+def _worst_step(ver: Verification, name: str, metric: str):
+    """The worst value of a step requirement; with no such requirement, the worst of the metric over every step
+    (a number is always computed, whatever the spec asks for)."""
+    v = ver.worst(name)
+    if v is not None:
+        return v
+    vals = [st[metric] for s in ver.scenarios for st in s.metrics.get("steps", [])]
+    vals = [math.inf if v == "inf" else math.nan if v == "nan" else float(v) for v in vals]
+    return max(vals) if vals else None
+
+
 def summary_of(ver: Verification) -> dict:
     return {"passed": ver.passed,
-            "settling_time_s_worst": ver.worst("settling_time"), "overshoot_pct_worst": ver.worst("overshoot"),
-            "rise_time_s_worst": ver.worst("rise_time"),
+            "settling_time_s_worst": _worst_step(ver, "settling_time", "settling_time_s"),
+            "overshoot_pct_worst": _worst_step(ver, "overshoot", "overshoot_pct"),
+            "rise_time_s_worst": _worst_step(ver, "rise_time", "rise_time_s"),
             "phase_margin_deg_worst": _worst_phase_margin(ver),
             "gain_crossover_hz": ver.loop.margins.gain_crossover_hz,
             "u_peak_V": max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)}

@@ -199,8 +199,10 @@ def entailed(problem: DesignProblem, proofs: list) -> tuple[frozenset, frozenset
 def limit_section(problem: DesignProblem, ver, bounds: dict, complete: bool = True) -> dict:
     """Attach the physical limit to every step of ``ver``; the certificate's ``physical_limit`` section.
 
-    Each step gets ``settling_lower_bound_s``, ``settling_multiple`` (design / bound) and the key
-    of its bound; the section lists every bound used (``entries``) and the worst multiple.
+    Each step gets ``settling_lower_bound_s``, ``settling_limit`` (the shortest settling any input
+    achieves, or "> x s (proven up to the requirement)" when the bisection stopped at the
+    requirement: then there is no multiple), ``settling_multiple`` (design / bound) and the key of
+    its bound; the section lists every bound used (``entries``) and the worst multiple.
     """
     worst = None
     used = {}
@@ -216,6 +218,13 @@ def limit_section(problem: DesignProblem, ver, bounds: dict, complete: bool = Tr
             ts = float(ts) if isinstance(ts, (int, float)) else math.inf
             st["settling_lower_bound_s"] = lb
             st["physical_limit_key"] = e["key"]
+            if e.get("settling_impossible"):
+                # the bisection stopped at the requirement: the shortest settling is somewhere above it, unknown,
+                # so no multiple of it is a number anyone could use
+                st["settling_limit"] = f"> {lb:g} s (proven up to the requirement)"
+                st["settling_multiple"] = None
+                continue
+            st["settling_limit"] = f"{lb:g} s" if lb is not None else None
             st["settling_multiple"] = (ts / lb) if (lb and math.isfinite(ts)) else None
             if st["settling_multiple"] is not None:
                 worst = st["settling_multiple"] if worst is None else max(worst, st["settling_multiple"])

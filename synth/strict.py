@@ -73,7 +73,8 @@ def validate_document(model: type[BaseModel], data: Any, path: str, error_cls: t
     Raises
     ------
     error_cls
-        On the first validation error, located at the offending key or value.
+        Located at the first offending key or value; its message lists every other error of the
+        document, each with its own location.
     """
     if not isinstance(data, dict):
         raise error_cls(f"a {what} must be a YAML mapping of keys to values, found "
@@ -82,28 +83,40 @@ def validate_document(model: type[BaseModel], data: Any, path: str, error_cls: t
     try:
         return model.model_validate(data, context={"path": path, "root": data})
     except ValidationError as exc:
-        errs = exc.errors(include_url=False)
-        e = errs[0]
-        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-        # pydantic adds union-member tags to loc; keep only keys that exist in the document
-        loc = _real_loc(data, loc)
-        dotted = ".".join(str(p) for p in loc) or "(top level)"
-        more = f" ({len(errs) - 1} more error{'s' if len(errs) > 2 else ''} after this one)" if len(errs) > 1 else ""
-        if e["type"] == "extra_forbidden":
-            key = loc[-1]
-            valid = _fields_at(model, loc)
-            close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            exp = f" Valid keys here: {', '.join(valid)}." if valid else ""
-            raise error_cls(f"unknown key {key!r}{hint}{exp}{more}", key_position(data, loc, path)) from None
-        if e["type"] == "missing":
-            raise error_cls(f"missing required key {dotted!r}{more}", position_of(data, loc[:-1], path)) from None
-        msg = e["msg"]
-        if msg.startswith("Value error, "):
-            msg = msg[len("Value error, "):]
-        found = e.get("input")
-        found_s = "" if isinstance(found, (dict, list)) or found is None else f" (found {found!r})"
-        raise error_cls(f"{dotted}: {msg}{found_s}{more}", position_of(data, loc, path)) from None
+        # every error of the file, each located, the first as the error's own location
+        found = []
+        for e in exc.errors(include_url=False):
+            d = _describe(model, data, path, e)
+            if d not in found:
+                found.append(d)
+        (msg, where), rest = found[0], found[1:]
+        if rest:
+            msg += f" ({len(rest)} more error{'s' if len(rest) > 1 else ''}, below)" + "".join(
+                f"\n  {w}: {m}" for m, w in rest)
+        raise error_cls(msg, where) from None
+
+
+def _describe(model, data: Any, path: str, e: dict) -> tuple:
+    """One pydantic error as (message, location) in the user's words."""
+    loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    # pydantic adds union-member tags to loc; keep only keys that exist in the document
+    loc = _real_loc(data, loc)
+    dotted = ".".join(str(p) for p in loc) or "(top level)"
+    if e["type"] == "extra_forbidden":
+        key = loc[-1]
+        valid = _fields_at(model, loc)
+        close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        exp = f" Valid keys here: {', '.join(valid)}." if valid else ""
+        return f"unknown key {key!r}{hint}{exp}", key_position(data, loc, path)
+    if e["type"] == "missing":
+        return f"missing required key {dotted!r}", position_of(data, loc[:-1], path)
+    msg = e["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    found = e.get("input")
+    found_s = "" if isinstance(found, (dict, list)) or found is None else f" (found {found!r})"
+    return f"{dotted}: {msg}{found_s}", position_of(data, loc, path)
 
 
 def _real_loc(data: Any, loc: tuple) -> tuple:

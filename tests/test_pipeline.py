@@ -140,6 +140,13 @@ def test_settling_proof_excuses_only_the_settling_requirement(tmp_path):
     for s in c["verification"]["scenarios"]:
         for r in s["requirements"]:
             assert r["passed"] or (r["name"] == "settling_time" and r["excused_by"] == "settling_time_physical_limit")
+    # the bound is only proven up to the requirement: written as such, and no multiple is computed from it
+    st = c["verification"]["scenarios"][0]["metrics"]["steps"][0]
+    assert st["settling_limit"] == "> 0.3 s (proven up to the requirement)" and st["settling_multiple"] is None
+    assert c["verification"]["summary"]["settling_multiple_worst"] is None
+    assert main(["report", str(tmp_path / "b" / "proof-settling-pid")]) == 0
+    md = (tmp_path / "b" / "proof-settling-pid" / "report.md").read_text()
+    assert "| > 0.3 s (proven up to the requirement) | - |" in md
 
 
 @pytest.mark.parametrize("spec", ["unreachable-and-unmet-pid", "expects-unproven-pid"])
@@ -246,3 +253,23 @@ def test_a_fresh_design_worse_than_the_lock_is_an_engine_regression_and_the_lock
     slow_cert = json.loads(json.dumps(committed))
     slow_cert["controller"] = slow_ctl
     assert decide_lock(problem, slow_cert, committed, v_base).action in ("write",)
+
+
+def test_no_anti_windup_is_searched_like_any_other_choice_and_every_summary_number_is_computed(tmp_path):
+    """pidtune's example PI with ``anti_windup: 0`` (its factor is 1 by choice): the engine finds feasible designs
+    (it scores what verification checks) and settles as fast as with the searched anti-windup, since the actuator
+    never saturates; with no overshoot or rise requirement the summary still gives both."""
+    spec = Path("tests/data/pi-no-anti-windup.yaml")
+    (tmp_path / "plants").mkdir()
+    shutil.copy("tests/data/plants/three-lags.yaml", tmp_path / "plants")
+    auto = tmp_path / "pi-auto.yaml"
+    auto.write_text(spec.read_text().replace("anti_windup: 0", "anti_windup: auto"))
+    off = compile_spec(spec, tmp_path / "b", None, report=False).certificate
+    on = compile_spec(auto, tmp_path / "b", None, report=False).certificate
+    assert off["verdict"] == "pass" and off["controller"]["Ka"] == 0.0
+    assert off["solver"]["status"] == "feasible design found" and off["solver"]["feasible_evaluations"] > 0
+    assert all(s["metrics"]["saturated_time_s"] == 0.0 for s in off["verification"]["scenarios"])
+    so, sa = off["verification"]["summary"], on["verification"]["summary"]
+    assert so["settling_time_s_worst"] <= 1.05 * sa["settling_time_s_worst"], (so, sa)
+    step = off["verification"]["scenarios"][0]["metrics"]["steps"][0]
+    assert so["overshoot_pct_worst"] == step["overshoot_pct"] and so["rise_time_s_worst"] == step["rise_time_s"]

@@ -628,6 +628,9 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
         if ka_mode != "factor":  # a fixed or ranged Ka: the factor 1 - Ts Ka Ki must land in [0, 1)
             lam = 1.0 - Ts * Ka * Ki
             extra = np.where(lam < 0, -lam, np.where(lam >= 1.0, lam - 1.0 + 1e-3, 0.0))
+            # Ka = 0 is no back-calculation at all, the user's choice (a loop that never saturates): its factor is
+            # 1 by definition, not a fault, and verification holds such a design to nothing about it
+            extra = np.where(Ka == 0.0, 0.0, extra)
         return pid_batch(Kp, Ki, Kd, T, Ka, Ts, cfg.form, b, c), extra
 
     parts = []

@@ -66,7 +66,7 @@ def report_markdown(cert: dict, images: list[str]) -> str:
     for sc in cert["verification"]["scenarios"]:
         for st in sc["metrics"]["steps"]:
             lines.append(f"| {sc['name']} | {_f(st['from'])} -> {_f(st['to'])} | {_f(st.get('settling_time_s'))} | "
-                         f"{_f(st.get('settling_lower_bound_s'))} | {_f(st.get('settling_multiple'), 3)} |")
+                         f"{st.get('settling_limit') or _f(st.get('settling_lower_bound_s'))} | {_f(st.get('settling_multiple'), 3)} |")
     pub, table = _comparison_rows(cert)
     if pub:
         lines += ["", f"## Compared with {pub['name']}", "", f"Source: {pub['source']}.", ""]
@@ -110,7 +110,7 @@ def report_html(cert: dict, images: list[str]) -> str:
     for sc in cert["verification"]["scenarios"]:
         for st in sc["metrics"]["steps"]:
             parts.append(f"<tr><td>{e(sc['name'])}</td><td>{_f(st['from'])} &rarr; {_f(st['to'])}</td>"
-                         f"<td>{_f(st.get('settling_time_s'))}</td><td>{_f(st.get('settling_lower_bound_s'))}</td>"
+                         f"<td>{_f(st.get('settling_time_s'))}</td><td>{e(st.get('settling_limit') or _f(st.get('settling_lower_bound_s')))}</td>"
                          f"<td>{_f(st.get('settling_multiple'), 3)}</td></tr>")
     parts.append("</table><p>Shortest possible: no input within the voltage limits settles the plant model faster "
                  "(a linear program with bisection on the settling time).</p>")

@@ -39,3 +39,18 @@ def test_corpus_covers_the_categories():
                  "plant-unstable-plant", "plant-improper-plant", "empty-scenarios", "huge-duration", "alias-bomb",
                  "python-tag", "plant-zero-ts"):
         assert must in names
+
+
+def test_every_error_of_a_file_is_listed_each_with_its_place(tmp_path, capsys):
+    plant = tmp_path / "stage.yaml"
+    plant.write_text("name: stage\nsample_time: 0.01\npublished:\n  tf: {num: [1], den: [1, -0.5], source: x}\n"
+                     "use: tf\nnotse: [a]\n")
+    code = main(["plants", str(plant)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    lines = err.strip().splitlines()
+    missing = ("description", "quantity", "input_unit", "output_unit", "use_reason", "provenance")
+    for key in missing:
+        assert sum(f"missing required key '{key}'" in ln for ln in lines) == 1, (key, err)
+    assert any("unknown key 'notse'; did you mean 'notes'?" in ln and f"{plant}:6:" in ln for ln in lines), err
+    assert f"({len(missing)} more errors, below)" in lines[0] and len(lines) == len(missing) + 1
