@@ -2,7 +2,7 @@
 description: >-
   equal lags 1/(s + 1)^n with 1/(s + 1)^8; the family's generic spec at this plant's time scale 8 s (n s (its
   average residence time)): settling into 2 % within 8 scales, the run 16 scales after the step (1321 samples at Ts
-  = 0.1 s). Ms limit: the classical design's Ms 1.528375 rounded up at the third decimal. Actuator +/-2 V: 1.5 x the
+  = 0.1 s). Ms limit: the classical design's Ms 1.528331 rounded up at the third decimal. Actuator +/-2 V: 1.5 x the
   classical design's largest voltage on the unit step (1.052 V) rounded up on the 1-2-5 series, so it never
   saturates.
 plant: plants/lags-n8.yaml
@@ -32,5 +32,5 @@ compare_with:
     4 (tau_c + theta)). Series form Kc = 0.114504, tau_I = 1.5 s, tau_D = 0 s; parallel Kp = Kc (1 + tau_D/tau_I),
     Ki = Kc/tau_I, Kd = Kc tau_D. Why this rule: real lags: SIMC's half rule gives the reduced model analytically.
     Derivative filter Tf = Td/10; back-calculation tracking time sqrt(Ti Td) (PID), Ti (PI) or the time scale (I
-    only). Verified error-driven (b = c = 1). make_batch.py's own evaluation (scipy zoh, linear loop): Ms 1.5284,
-    phase margin 61.7 deg, 2 % settling 43.1 s, overshoot 4.69 %.
+    only). Verified error-driven (b = c = 1). make_batch.py's own evaluation (scipy zoh, linear loop): Ms 1.5283,
+    phase margin 61.6 deg, 2 % settling 43.1 s, overshoot 4.69 %.

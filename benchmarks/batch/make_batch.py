@@ -1,7 +1,8 @@
 """Generate the public PID benchmark batch: plant files in ``plants/`` and one spec per plant.
 
     python benchmarks/batch/make_batch.py          # rewrite the YAML files (deterministic)
-    python benchmarks/batch/make_batch.py --check  # exit 1 when a committed file differs from what it would write
+    python benchmarks/batch/make_batch.py --check  # exit 1 when a committed file's content differs from what it
+                                                   # would write (numbers to NUMBER_TOLERANCE)
 
 The batch follows the test batch of Astrom and Hagglund (Advanced PID Control, 2006, Sect. 7.2;
 "Benchmark systems for PID control", IFAC PID'00): continuous models, discretised by zoh at a
@@ -17,6 +18,17 @@ engine's design) and computes its peak sensitivity Ms here, with its own discret
 and frequency response, to set the spec's ``peak_sensitivity_max``: the classical Ms rounded up at
 the third decimal. The engine's design must then meet every requirement, and settle no slower
 than the classical design at an Ms no higher than it (to within that rounding).
+
+The numbers are computed in well-conditioned forms: each plant is the cascade of its first- and
+second-order factors as a state space (``continuous_plant``; the expanded polynomial of 1/(s + 1)^8
+holds its 8-fold pole only to eps^(1/8), and zoh of a transfer function goes back to a polynomial
+through the eigenvalues of the sampled matrix), sampled by zoh as a state space; its dead time is a
+shift of whole samples (z^-n on a frequency response, a delay line in the loop). Frequency responses
+solve (zI - A) x = B per frequency, closed-loop stability is the eigenvalues of the loop's state
+matrix and step responses simulate that loop; only the PID's C(z), of degree 2 at most, is a ratio
+of polynomials. What is left of round-off differs between machines in the last printed digit, so
+``--check`` compares the files' parsed content, and the numbers in them (YAML numbers and those in
+texts and comments) to one unit in their last printed digit (``NUMBER_TOLERANCE``).
 
 Generic spec of every family (limits scaled by the plant's time scale ``scale``):
   * unit step of the setpoint at 0.5 scale; the run lasts ``window`` scales after it;
@@ -42,6 +54,7 @@ against the classical 4.53 s). No requirement depends on the budget.
 from __future__ import annotations
 
 import math
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -66,19 +79,31 @@ def _poly(*factors):
     return p
 
 
+def _sections(*sections):
+    """A plant's factors (num, den) of first or second order, and its polynomials num, den (their products).
+
+    The polynomials are what the plant file publishes; every computation here starts from the
+    factors instead (``continuous_plant``): the coefficients of a high-order product such as
+    (s + 1)^8 determine its roots badly (an 8-fold root moves by eps^(1/8) of them), the cascade
+    of its factors is exact.
+    """
+    return dict(sections=[(list(map(float, n)), list(map(float, d))) for n, d in sections],
+                num=_poly(*[n for n, _ in sections]), den=_poly(*[d for _, d in sections]))
+
+
 def _fotd(tau):
     L = round(tau, 10)
     T = round(1.0 - tau, 10)
     Ts = {0.1: 0.01, 0.3: 0.03, 0.5: 0.05, 0.7: 0.025, 0.9: 0.01}[tau]
     return dict(name=f"fotd-tau{tau:g}", family="fotd", formula=f"e^(-{L:g} s)/(1 + {T:g} s)",
-                num=[1.0], den=_poly([T, 1.0]), delay=L, Ts=Ts, open_loop="stable", scale=1.0,
+                **_sections(([1.0], [T, 1.0])), delay=L, Ts=Ts, open_loop="stable", scale=1.0,
                 lags=[T], nmp=[], integrating=False,
                 ts_reason=f"Ts = {Ts:g} s: a tenth of min(L, T) = {min(L, T):g} s"
                           + (" rounded so that L is a whole number of samples" if tau == 0.7 else ""))
 
 
 def _lags(n):
-    return dict(name=f"lags-n{n}", family="lags", formula=f"1/(s + 1)^{n}", num=[1.0], den=_poly(*[[1.0, 1.0]] * n),
+    return dict(name=f"lags-n{n}", family="lags", formula=f"1/(s + 1)^{n}", **_sections(*[([1.0], [1.0, 1.0])] * n),
                 delay=0.0, Ts=0.1, open_loop="stable", scale=float(n), lags=[1.0] * n, nmp=[], integrating=False,
                 ts_reason="Ts = 0.1 s: a tenth of the time constant 1 s")
 
@@ -87,7 +112,7 @@ def _spread(a):
     Ts = {0.2: 0.004, 0.5: 0.0125}[a]
     taus = [1.0, a, a * a, a ** 3]
     return dict(name=f"spread-a{a:g}", family="spread", formula=f"1/((1 + s)(1 + {a:g} s)(1 + {a * a:g} s)(1 + {a ** 3:g} s))",
-                num=[1.0], den=_poly(*[[t, 1.0] for t in taus]), delay=0.0, Ts=Ts, open_loop="stable",
+                **_sections(*[([1.0], [t, 1.0]) for t in taus]), delay=0.0, Ts=Ts, open_loop="stable",
                 scale=float(sum(taus)), lags=taus, nmp=[], integrating=False,
                 ts_reason=f"Ts = {Ts:g} s: a tenth of the third time constant {a * a:g} s (the fourth, {a ** 3:g} s, "
                           "only adds to the effective delay)" if a == 0.2 else
@@ -96,37 +121,38 @@ def _spread(a):
 
 def _nmp(a):
     Ts = {0.2: 0.02, 0.5: 0.05, 1.0: 0.1}[a]
-    return dict(name=f"nmp-a{a:g}", family="nmp", formula=f"(1 - {a:g} s)/(s + 1)^3", num=[-a, 1.0],
-                den=_poly(*[[1.0, 1.0]] * 3), delay=0.0, Ts=Ts, open_loop="stable", scale=3.0 + a,
-                lags=[1.0, 1.0, 1.0], nmp=[a], integrating=False,
+    return dict(name=f"nmp-a{a:g}", family="nmp", formula=f"(1 - {a:g} s)/(s + 1)^3",
+                **_sections(([-a, 1.0], [1.0, 1.0]), ([1.0], [1.0, 1.0]), ([1.0], [1.0, 1.0])), delay=0.0, Ts=Ts,
+                open_loop="stable", scale=3.0 + a, lags=[1.0, 1.0, 1.0], nmp=[a], integrating=False,
                 ts_reason=f"Ts = {Ts:g} s: a tenth of min(a, 1) s, the zero's and the lags' time constants")
 
 
 def _intlag(T):
     Ts = {0.1: 0.01, 1.0: 0.1}[T]
-    return dict(name=f"int-lag-t{T:g}", family="int-lag", formula=f"1/(s (1 + {T:g} s)^2)", num=[1.0],
-                den=_poly([1.0, 0.0], [T, 1.0], [T, 1.0]), delay=0.0, Ts=Ts, open_loop="integrating", scale=2.0 * T,
-                lags=[T, T], nmp=[], integrating=True, ts_reason=f"Ts = {Ts:g} s: a tenth of the lag T = {T:g} s")
+    return dict(name=f"int-lag-t{T:g}", family="int-lag", formula=f"1/(s (1 + {T:g} s)^2)",
+                **_sections(([1.0], [1.0, 0.0]), ([1.0], [T, 1.0]), ([1.0], [T, 1.0])), delay=0.0, Ts=Ts,
+                open_loop="integrating", scale=2.0 * T, lags=[T, T], nmp=[], integrating=True,
+                ts_reason=f"Ts = {Ts:g} s: a tenth of the lag T = {T:g} s")
 
 
 def _intdelay():
-    return dict(name="int-delay", family="int-delay", formula="e^(-s)/s", num=[1.0], den=[1.0, 0.0], delay=1.0,
+    return dict(name="int-delay", family="int-delay", formula="e^(-s)/s", **_sections(([1.0], [1.0, 0.0])), delay=1.0,
                 Ts=0.1, open_loop="integrating", scale=1.0, lags=[], nmp=[], integrating=True,
                 ts_reason="Ts = 0.1 s: a tenth of the dead time 1 s (10 samples)")
 
 
 def _osc(zeta):
-    return dict(name=f"osc-zeta{zeta:g}", family="osc", formula=f"1/((s + 1)(s^2 + {2 * zeta:g} s + 1))", num=[1.0],
-                den=_poly([1.0, 1.0], [1.0, 2 * zeta, 1.0]), delay=0.0, Ts=0.1, open_loop="stable",
+    return dict(name=f"osc-zeta{zeta:g}", family="osc", formula=f"1/((s + 1)(s^2 + {2 * zeta:g} s + 1))",
+                **_sections(([1.0], [1.0, 1.0]), ([1.0], [1.0, 2 * zeta, 1.0])), delay=0.0, Ts=0.1, open_loop="stable",
                 scale=1.0 + 1.0 / zeta, lags=None, nmp=[], integrating=False,
                 ts_reason="Ts = 0.1 s: a tenth of the time constant 1 s and of 1/omega_n = 1 s")
 
 
 def _unstable(T):
     Ts = {0.1: 0.01, 0.5: 0.05}[T]
-    return dict(name=f"unstable-t{T:g}", family="unstable", formula=f"1/((s - 1)(1 + {T:g} s))", num=[1.0],
-                den=_poly([1.0, -1.0], [T, 1.0]), delay=0.0, Ts=Ts, open_loop="unstable", scale=T, lags=[T], nmp=[],
-                integrating=False, ts_reason=f"Ts = {Ts:g} s: a tenth of the lag T = {T:g} s")
+    return dict(name=f"unstable-t{T:g}", family="unstable", formula=f"1/((s - 1)(1 + {T:g} s))",
+                **_sections(([1.0], [1.0, -1.0]), ([1.0], [T, 1.0])), delay=0.0, Ts=Ts, open_loop="unstable", scale=T,
+                lags=[T], nmp=[], integrating=False, ts_reason=f"Ts = {Ts:g} s: a tenth of the lag T = {T:g} s")
 
 
 PLANTS = ([_fotd(t) for t in (0.1, 0.3, 0.5, 0.7, 0.9)] + [_lags(n) for n in (3, 4, 8)]
@@ -216,10 +242,10 @@ def _simc(p):
 
 def _fotd_fit(p):
     """K, L, T of the unit step response (AMIGO's step-response parameters): tangent at the steepest point, T63."""
-    sys_c = signal.lti(p["num"], p["den"])
+    A, B, C, D = continuous_plant(p)
     t = np.linspace(0.0, 40.0, 400001)
-    _, y = signal.step(sys_c, T=t)
-    K = float(np.polyval(p["num"], 0.0) / np.polyval(p["den"], 0.0))
+    _, y = signal.step((A, B, C, D), T=t)
+    K = float(D[0, 0] - (C @ np.linalg.solve(A, B))[0, 0])  # the DC gain (these plants have no pole at s = 0)
     dy = np.gradient(y, t)
     i = int(np.argmax(dy))
     L = float(t[i] - y[i] / dy[i]) + p["delay"]
@@ -243,16 +269,15 @@ def _migo_pi(p, ms_max=1.4):
     the circle |1 + L| >= 1/ms_max (so the closed loop stays stable); the pair with the largest Ki wins.
     """
     Ts = p["Ts"]
-    gn, gd = discrete_plant(p)
-    nn = np.concatenate([np.zeros(len(gd) - len(gn)), gn])
+    pd = discrete_plant(p)
     f = np.unique(np.concatenate([np.logspace(-4, math.log10(0.5 / Ts), 3000), np.linspace(1e-4, 0.5 / Ts, 3000)]))
     z = np.exp(2j * np.pi * f * Ts)
-    G = np.polyval(gn, z) / np.polyval(gd, z)
+    G = plant_response(pd, f)
     I = Ts / (z - 1.0)
     kis = np.linspace(0.0, 0.5, 1001)[1:]
     best = (0.0, 0.0)
     for Kp in np.linspace(0.0, 1.0, 101):
-        if np.max(np.abs(np.roots(gd + Kp * nn))) >= 1.0:
+        if not _stable(_feedback(_delayed(pd), _gain(Kp))[0]):
             continue
         S = np.abs(1.0 / (1.0 + (Kp + kis[:, None] * I[None, :]) * G[None, :])).max(axis=1)
         bad = np.flatnonzero(S > ms_max)
@@ -330,15 +355,28 @@ def classical(p) -> dict:
 
 
 def step_response(p, c, duration):
-    """Unit step of the setpoint at t = 0 through the linear loop (never saturated): t, y, u."""
+    """Unit step of the setpoint at t = 0 through the linear loop (never saturated).
+
+    Parameters
+    ----------
+    p : dict
+        A plant of ``PLANTS``.
+    c : dict
+        An error-driven PID with the keys ``Kp``, ``Ki``, ``Kd`` and ``T`` (synth's zoh form).
+    duration : float
+        Length of the run in seconds; the samples are 0, Ts, ... up to it.
+
+    Returns
+    -------
+    t, y, u : ndarray
+        Sample times, the plant's output and the controller's voltage, simulated in state space
+        (``closed_loop``) with the plant's dead time as a delay line.
+    """
     Ts = p["Ts"]
-    gn, gd = discrete_plant(p)
-    cn, cd = pid_z(c, Ts)
-    cl = np.polyadd(np.polymul(cd, gd), np.polymul(cn, gn))
     n = int(math.floor(duration / Ts + 1e-9)) + 1
-    _, y = signal.dstep((np.polymul(cn, gn), cl, Ts), n=n)
-    _, u = signal.dstep((np.polymul(cn, gd), cl, Ts), n=n)
-    return np.arange(n) * Ts, np.squeeze(y[0]), np.squeeze(u[0])
+    A, B, C, D = closed_loop(p, c)
+    _, out, _ = signal.dlsim((A, B, C, D, Ts), np.ones(n))
+    return np.arange(n) * Ts, out[:, 0], out[:, 1]
 
 
 def settling(t, y, band=0.02):
@@ -349,16 +387,84 @@ def settling(t, y, band=0.02):
 # ---------------------------------------------------------------------------------------------
 # the classical loop, evaluated here with its own discretisation (no synth)
 
+def continuous_plant(p):
+    """The continuous plant of ``p`` (without its dead time) as a state space, the cascade of its factors.
+
+    Parameters
+    ----------
+    p : dict
+        A plant of ``PLANTS``; its ``sections`` are factors (num, den) of first or second order.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+        A realisation with input u and output y, each factor's controllable canonical form driven by
+        the previous one's output. For 1/(s + 1)^8 it is A = -I plus ones below the diagonal: its
+        8-fold eigenvalue is exact, where the companion form of the expanded polynomial carries
+        it only to eps^(1/8).
+    """
+    sys_ = _gain(1.0)
+    for num, den in p["sections"]:
+        sys_ = _series(sys_, tuple(np.atleast_2d(m) for m in signal.tf2ss(num, den)))
+    return sys_
+
+
 def discrete_plant(p):
-    numd, dend, _ = signal.cont2discrete((np.asarray(p["num"], float), np.asarray(p["den"], float)), p["Ts"], "zoh")
-    numd = np.trim_zeros(np.atleast_1d(np.squeeze(numd)), "f")
+    """The zoh-sampled plant of ``p``: the state space of ``continuous_plant`` and the dead time in samples.
+
+    Parameters
+    ----------
+    p : dict
+        A plant of ``PLANTS``; its dead time must be a whole number of samples.
+
+    Returns
+    -------
+    dict
+        ``A``, ``B``, ``C``, ``D`` (scipy's zoh of the state space: an exponential of a block-triangular
+        matrix, well conditioned, where zoh of the polynomials would go back to a polynomial through
+        the eigenvalues), ``delay`` (the dead time in samples: z^-delay multiplies G(z)) and ``Ts``.
+    """
+    A, B, C, D, _ = signal.cont2discrete(continuous_plant(p), p["Ts"], "zoh")
     n = int(round(p["delay"] / p["Ts"]))
     assert abs(n * p["Ts"] - p["delay"]) < 1e-9, p["name"]
-    return numd, np.concatenate([np.asarray(dend, float), np.zeros(n)])
+    return dict(A=A, B=B, C=C, D=D, delay=n, Ts=p["Ts"])
+
+
+def plant_response(pd, f):
+    """G(e^(2 pi j f Ts)) of a sampled plant ``pd`` (``discrete_plant``) at the frequencies ``f`` (Hz).
+
+    Solves (zI - A) x = B at each frequency, so no polynomial of the plant is ever formed; the dead
+    time multiplies by z^-delay, computed as one exponential.
+    """
+    f = np.atleast_1d(np.asarray(f, float))
+    A, B, C, D = pd["A"], pd["B"], pd["C"], pd["D"]
+    w = 2.0 * np.pi * f * pd["Ts"]
+    z = np.exp(1j * w)
+    G = np.empty(f.size, complex)
+    eye = np.eye(A.shape[0])
+    for k in range(0, f.size, 8192):  # in chunks: 8192 frequencies of an order-8 plant take 8 MB
+        zk = z[k:k + 8192]
+        x = np.linalg.solve(zk[:, None, None] * eye - A, np.broadcast_to(B, (zk.size,) + B.shape))
+        G[k:k + 8192] = (C @ x)[:, 0, 0] + D[0, 0]
+    return G * np.exp(-1j * pd["delay"] * w)
 
 
 def pid_z(c, Ts):
-    """C(z) of synth's zoh form (README: Kp + Ki Ts/(z - 1) + Kd (z - 1)/(T (z - e^(-Ts/T))))."""
+    """C(z) of synth's zoh form (README: Kp + Ki Ts/(z - 1) + Kd (z - 1)/(T (z - e^(-Ts/T)))).
+
+    Parameters
+    ----------
+    c : dict
+        ``Kp``, ``Ki``, ``Kd`` and (when ``Kd`` is not 0) the filter time ``T``.
+    Ts : float
+        Sample time.
+
+    Returns
+    -------
+    num, den : ndarray
+        Polynomials in z, of degree 1 (PI) or 2 (PID): low enough that their coefficients are a
+        well-conditioned form, so C(z) stays a ratio of polynomials.
+    """
     if c["Kd"] == 0:
         return np.array([c["Kp"], c["Ki"] * Ts - c["Kp"]]), np.array([1.0, -1.0])
     a = math.exp(-Ts / c["T"])
@@ -368,19 +474,108 @@ def pid_z(c, Ts):
     return num, np.polymul(zm1, zma)
 
 
-def loop_numbers(p, c) -> dict:
-    """Closed-loop stability, Ms and the smallest |phase margin| of the classical design on the sampled plant."""
-    Ts = p["Ts"]
-    gn, gd = discrete_plant(p)
-    cn, cd = pid_z(c, Ts)
-    ln, ld = np.polymul(cn, gn), np.polymul(cd, gd)
-    poles = np.roots(np.polyadd(ld, ln))
+def _gain(k):
+    """A static gain k as a state space without states."""
+    return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[float(k)]])
+
+
+def _series(first, second):
+    """u -> ``first`` -> ``second`` -> y: the state of ``first`` and then that of ``second``."""
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    A = np.block([[A1, np.zeros((A1.shape[0], A2.shape[0]))], [B2 @ C1, A2]])
+    return A, np.vstack([B1, B2 @ D1]), np.hstack([D2 @ C1, C2]), D2 @ D1
+
+
+def _delayed(pd):
+    """The sampled plant ``pd`` behind its dead time: a delay line of ``delay`` samples, then (A, B, C, D)."""
+    n = pd["delay"]
+    plant = (pd["A"], pd["B"], pd["C"], pd["D"])
+    if n == 0:
+        return plant
+    line = (np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1), np.zeros((1, 1)))
+    return _series(line, plant)
+
+
+def _feedback(plant, ctrl):
+    """The loop e = r - y, u = K e, y = P u of two discrete state spaces: r -> (y, u).
+
+    Returns A, B, C, D with the state (plant's, controller's) and the outputs y (row 0) and u (row 1).
+    """
+    Ap, Bp, Cp, Dp = plant
+    Ak, Bk, Ck, Dk = ctrl
+    q = 1.0 / (1.0 + Dk[0, 0] * Dp[0, 0])  # the direct feedthrough's algebraic loop (Dp = 0 for these plants)
+    Ux, Uk, Ur = -q * Dk @ Cp, q * Ck, q * Dk  # u = Ux xp + Uk xk + Ur r
+    Yx, Yk, Yr = Cp + Dp @ Ux, Dp @ Uk, Dp @ Ur  # y = Yx xp + Yk xk + Yr r
+    A = np.block([[Ap + Bp @ Ux, Bp @ Uk], [-Bk @ Yx, Ak - Bk @ Yk]])
+    B = np.vstack([Bp @ Ur, Bk @ (1.0 - Yr)])
+    return A, B, np.vstack([np.hstack([Yx, Yk]), np.hstack([Ux, Uk])]), np.vstack([Yr, Ur])
+
+
+def _stable(A) -> bool:
+    """Every eigenvalue of the discrete closed-loop matrix A inside the unit circle."""
+    return bool(A.size == 0 or np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+
+
+def closed_loop(p, c):
+    """The classical loop of plant ``p`` and PID ``c`` as a discrete state space, r -> (y, u).
+
+    Parameters
+    ----------
+    p : dict
+        A plant of ``PLANTS``.
+    c : dict
+        An error-driven PID (``pid_z``), b = c = 1.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+        State (plant's delay line, plant's, controller's), input r, outputs y (row 0) and u (row 1).
+    """
+    cn, cd = pid_z(c, p["Ts"])
+    # a zero Kp leaves a leading zero in C(z)'s numerator (MIGO on osc-zeta0.1 is pure integral action),
+    # which tf2ss would strip with a BadCoefficients warning: strip it here
+    cn = np.trim_zeros(cn, "f") if np.any(cn) else np.zeros(1)
+    ctrl = tuple(np.atleast_2d(m) for m in signal.tf2ss(cn, cd))
+    return _feedback(_delayed(discrete_plant(p)), ctrl)
+
+
+def frequency_grid(Ts):
+    """The frequencies (Hz) at which ``loop_numbers`` evaluates the loop: log- and linearly spaced to Nyquist."""
     nyq = 0.5 / Ts
-    f = np.unique(np.concatenate([np.logspace(-5, math.log10(nyq), 40000), np.linspace(1e-5, nyq, 40000)]))
+    return np.unique(np.concatenate([np.logspace(-5, math.log10(nyq), 40000), np.linspace(1e-5, nyq, 40000)]))
+
+
+def loop_numbers(p, c) -> dict:
+    """Closed-loop stability, Ms and the smallest |phase margin| of the classical design on the sampled plant.
+
+    Parameters
+    ----------
+    p : dict
+        A plant of ``PLANTS``.
+    c : dict
+        An error-driven PID (``pid_z``).
+
+    Returns
+    -------
+    dict
+        ``stable`` (the closed-loop matrix's eigenvalues inside the unit circle), ``ms`` (the largest
+        |1/(1 + C G)| on ``frequency_grid``, refined between the grid's neighbours of the peak),
+        ``pm`` (degrees: of the gain crossovers' phase margins, the smallest in magnitude; None without one)
+        and ``kick`` (the first-sample voltage on a unit step, Kp + Kd/T). G is the state space's
+        frequency response (``plant_response``), C(z) the PID's polynomials: the loop is their product
+        per frequency, never a product polynomial.
+    """
+    Ts = p["Ts"]
+    pd = discrete_plant(p)
+    cn, cd = pid_z(c, Ts)
+    stable = _stable(closed_loop(p, c)[0])
+    f = frequency_grid(Ts)
 
     def L(x):
-        z = np.exp(2j * np.pi * np.asarray(x) * Ts)
-        return np.polyval(ln, z) / np.polyval(ld, z)
+        z = np.exp(2j * np.pi * np.asarray(x, float) * Ts)
+        out = np.polyval(cn, z) / np.polyval(cd, z) * plant_response(pd, x)
+        return out if np.ndim(x) else out[0]
 
     S = np.abs(1.0 / (1.0 + L(f)))
     k = int(np.argmax(S))
@@ -392,7 +587,7 @@ def loop_numbers(p, c) -> dict:
     for i in np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
         fc = brentq(lambda x: float(np.log(np.abs(L(x)))), f[i], f[i + 1], xtol=1e-14)
         pms.append(float(np.remainder(np.degrees(np.angle(L(fc))), 360.0) - 180.0))
-    return dict(stable=bool(np.max(np.abs(poles)) < 1), ms=ms, pm=min(pms, key=abs) if pms else None,
+    return dict(stable=stable, ms=ms, pm=min(pms, key=abs) if pms else None,
                 kick=abs(c["Kp"] + (c["Kd"] / c["T"] if c["Kd"] else 0.0)))
 
 
@@ -528,13 +723,126 @@ def build() -> dict[Path, str]:
     return out
 
 
+# ---------------------------------------------------------------------------------------------
+# --check: the committed files against the generated ones, by content
+
+# A number printed with k significant digits may differ by this many units in its last printed digit
+# (of the coarser of the two printings), plus this much relative: the two sides may round a nearly
+# equal value differently (another CPU's BLAS/LAPACK changes the last bits of Ms, a phase margin or a
+# settling time), and 1e-9 covers the binary representation of the decimal difference.
+NUMBER_TOLERANCE = (1.0, 1e-9)
+# a number inside a text: a minus sign belongs to it unless it joins words or numbers ("1-2-5", "291-309")
+_NUMBER = re.compile(r"(?:(?<![\w)])-)?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
+def _unit(printed: str) -> float:
+    """One unit in the last digit of a printed number ("1.5284" -> 1e-4, "43" -> 1, "1e-05" -> 1e-5)."""
+    mant, _, exp = printed.lower().partition("e")
+    return 10.0 ** ((int(exp) if exp else 0) - len(mant.partition(".")[2]))
+
+
+def _numbers_agree(a: str, b: str) -> bool:
+    """Two printed numbers within ``NUMBER_TOLERANCE``."""
+    units, rel = NUMBER_TOLERANCE
+    x, y = float(a), float(b)
+    return abs(x - y) <= units * max(_unit(a), _unit(b)) + rel * max(abs(x), abs(y))
+
+
+def _text_difference(old: str, new: str) -> str | None:
+    """The first difference of two texts: their words exactly, the numbers in them within the tolerance."""
+    words_o, words_n = _NUMBER.split(old), _NUMBER.split(new)
+    nums_o, nums_n = _NUMBER.findall(old), _NUMBER.findall(new)
+    for k in range(max(len(words_o), len(words_n))):
+        a = words_o[k] if k < len(words_o) else ""
+        b = words_n[k] if k < len(words_n) else ""
+        if a != b or (k < len(words_o)) != (k < len(words_n)):
+            at = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+            return f"text {a[max(at - 30, 0):at + 30]!r} vs {b[max(at - 30, 0):at + 30]!r}"
+        if k < len(nums_o) and k < len(nums_n) and not _numbers_agree(nums_o[k], nums_n[k]):
+            return f"number {nums_o[k]} vs {nums_n[k]}" + (f" (after {a[-30:]!r})" if a.strip() else "")
+    return None
+
+
+def _value_difference(old, new, where: str) -> str | None:
+    """The first difference of two parsed YAML values, ``where`` naming the place (keys and indices)."""
+    here = where or "(top)"
+
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if number(old) and number(new):
+        # a YAML number keeps its printed digits: repr of a float read from at most 15 digits gives them back
+        return None if _numbers_agree(repr(old), repr(new)) else f"{here}: {old!r} vs {new!r}"
+    if isinstance(old, str) and isinstance(new, str):
+        d = _text_difference(old, new)
+        return None if d is None else f"{here}: {d}"
+    if isinstance(old, dict) and isinstance(new, dict):
+        if set(old) != set(new):
+            return (f"{here}: keys only in the committed file {sorted(set(old) - set(new), key=str)}, only in the "
+                    f"generated one {sorted(set(new) - set(old), key=str)}")
+        for k in new:
+            d = _value_difference(old[k], new[k], f"{where}.{k}" if where else str(k))
+            if d is not None:
+                return d
+        return None
+    if isinstance(old, list) and isinstance(new, list):
+        if len(old) != len(new):
+            return f"{here}: {len(old)} items vs {len(new)}"
+        for i, (a, b) in enumerate(zip(old, new)):
+            d = _value_difference(a, b, f"{where}[{i}]")
+            if d is not None:
+                return d
+        return None
+    return None if type(old) is type(new) and old == new else f"{here}: {old!r} vs {new!r}"
+
+
+def _comments(yaml, text: str) -> list[str]:
+    """The comments of a YAML text, in order: what no token of the scanner covers (parsing drops them)."""
+    covered = np.zeros(len(text) + 1, bool)
+    for tok in yaml.scan(text):
+        covered[tok.start_mark.index:tok.end_mark.index] = True
+    rest = "".join(ch if not covered[i] else "\n" for i, ch in enumerate(text))
+    return [m.group(0).rstrip() for m in re.finditer(r"#[^\n]*", rest)]
+
+
+def file_difference(old: str, new: str) -> str | None:
+    """The first difference in content of a committed YAML file ``old`` and the generated ``new``.
+
+    Parameters
+    ----------
+    old, new : str
+        The two YAML texts.
+
+    Returns
+    -------
+    str or None
+        None when both parse to the same structure, with the same keys, strings, booleans and
+        comments except for numbers, and every number (a YAML number, or one inside a string or a
+        comment) within ``NUMBER_TOLERANCE``; else the first difference: where (the keys, or
+        ``comments``) and both values, the committed one first. Line breaks of folded text do not
+        count: a number printed with one digit more or less re-wraps a description.
+    """
+    from ruamel.yaml import YAML  # synth's YAML library; imported here: only --check needs it
+    from ruamel.yaml.error import YAMLError
+    yaml = YAML(typ="safe", pure=True)
+    try:
+        parsed = [yaml.load(t) for t in (old, new)]
+        comments = [_comments(yaml, t) for t in (old, new)]
+    except YAMLError as e:
+        return f"not YAML: {str(e).splitlines()[0]}"
+    return _value_difference(parsed[0], parsed[1], "") or _value_difference(comments[0], comments[1], "comments")
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     files = build()
     if "--check" in argv:
-        bad = [str(f) for f, text in files.items() if not f.is_file() or f.read_text() != text]
-        for b in bad:
-            print(f"differs: {b}")
+        bad = 0
+        for f, text in files.items():
+            diff = file_difference(f.read_text(), text) if f.is_file() else "missing"
+            if diff is not None:
+                bad += 1
+                print(f"differs: {f}: {diff}" + ("" if diff == "missing" else " (committed vs generated)"))
         return 1 if bad else 0
     (HERE / "plants").mkdir(exist_ok=True)
     for f, text in files.items():
