@@ -40,14 +40,19 @@ def _band(p) -> str:
 
 
 def cmd_plants(args) -> int:
-    from .plant.library import list_plants, load_plant
-    names = [args.name] if args.name else list_plants()
-    plants = [load_plant(n) for n in names]
+    from .plant.library import load_plant, plant_index
+    from .project import find_root, plant_folders
+    folders = plant_folders(find_root())
+    index = plant_index(folders)  # every plant reachable by name from here, and where it comes from
+    names = [args.name] if args.name else sorted(index)
+    plants = [load_plant(n, folders) for n in names]
+    origin = {n: index[n][1] if n in index else "file" for n in names}
     if args.json:
         out = []
-        for p in plants:
+        for p, n in zip(plants, names):
             out.append({
-                "name": p.name, "description": p.description, "quantity": p.quantity, "Ts": p.Ts,
+                "name": p.name, "origin": origin[n], "file": p.path,
+                "description": p.description, "quantity": p.quantity, "Ts": p.Ts,
                 "input_unit": p.input_unit, "output_unit": p.output_unit,
                 "output_unit_assumed": p.output_unit_assumed, "form_used": p.form_used,
                 "use_reason": p.use_reason,
@@ -64,8 +69,10 @@ def cmd_plants(args) -> int:
             })
         print(dumps(out))
         return 0
-    for p in plants:
-        print(f"{p.name:30s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "
+    if not args.name:
+        print("plants reachable by name here: " + "; ".join(f"{f.origin} {f.path}" for f in folders))
+    for p, n in zip(plants, names):
+        print(f"{p.name:30s} {origin[n]:8s} {p.quantity:8s} {p.output_unit:>7s}/V  Ts {p.Ts:g} s  order {len(p.den) - 1}  "
               f"DC {p.dc_gain:.4g}  band {_band(p)}  form {p.form_used}"
               + (f"  open loop {p.open_loop}" if p.open_loop != "stable" else "")
               + (f"  delay {p.input_delay_samples} samples" if p.input_delay_samples else "")
@@ -302,6 +309,8 @@ def _print_lock(res, lockfile: str) -> None:
     elif res.lock_written:
         changes = f": {', '.join(d.changes)}" if d.changes else ""
         print(f"  {lockfile} rewritten ({d.reason}){changes}")
+    elif d.reason in ("no lock was committed",):
+        print(f"  {lockfile} not written: the design did not verify")
     else:
         print(f"  {lockfile} not replaced: the fresh design did not verify ({d.reason})")
     if d.regression:
@@ -330,7 +339,10 @@ def cmd_report(args) -> int:
 def _resolve_executor(args) -> None:
     """Fill ``args.jobs`` and ``args.dask`` from the flags, else from [tool.synth] in ./pyproject.toml."""
     from .executor import project_config
-    cfg = project_config() if args.jobs is None or not args.dask else {}
+    # [tool.synth] of the project the (first) spec belongs to; without a spec, of the current directory's
+    here = (getattr(args, "specs", None) or [getattr(args, "spec", None) or "."])[0]
+    cfg = project_config(Path(here).parent if Path(here).is_file() else here) if args.jobs is None or not args.dask \
+        else {}
     if args.jobs is None:
         args.jobs = cfg.get("jobs", 1)
         if not isinstance(args.jobs, int) or isinstance(args.jobs, bool):
@@ -430,6 +442,27 @@ def cmd_verify(args) -> int:
     return worst
 
 
+def cmd_export(args) -> int:
+    """``synth export``: C code of committed, re-verified linear controllers; ``--replay`` checks it against the lock."""
+    from .export.c import export_c, replay_exported
+    scalar = "float" if args.float else "double"
+    worst = 0
+    for src, out in export_c(args.specs, args.out, args.controllers, scalar):
+        print(f"{src.spec}: wrote {out}/ ({src.stem}.h, {src.stem}.c, Makefile, replay.c; {src.family}, "
+              f"{src.law.n} states, {scalar}; certificate {src.lock} re-verified)")
+        if not args.replay:
+            continue
+        rep = replay_exported(src, out)
+        for r in rep["scenarios"]:
+            ns = r["step_ns"]
+            print(f"  replay {r['name']}: max |du| {r['max_abs_du_V']:.3g} V over {r['rows']} steps; step "
+                  f"{ns['median']:.1f} ns median, {ns['p99']:.1f} ns p99, {ns['max']:.1f} ns max")
+        if not rep["passed"]:
+            print(f"  replay FAILED: max |du| {rep['max_abs_du_V']:.3g} V exceeds {rep['tolerance_V']:g} V ({scalar})")
+            worst = 1
+    return worst
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="synth", description="Declarative controller synthesis with exact closed-loop verification.")
     p.add_argument("--debug", action="store_true", help="show Python tracebacks")
@@ -470,6 +503,16 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--controllers", default="controllers")
     a.add_argument("--out", help="also write each re-simulated scenario as OUT/<spec>/<scenario>.csv (t,r,y,u,u_cmd)")
     a.set_defaults(fn=cmd_verify)
+    a = sub.add_parser("export", help="write the committed, re-verified controller of each spec as C (PID, LQR)")
+    a.add_argument("specs", nargs="+")
+    a.add_argument("--lang", default="c", choices=["c"], help="target language (default c)")
+    a.add_argument("--out", default="build/export", help="writes OUT/<stem>/ per spec (default build/export)")
+    a.add_argument("--controllers", default="controllers", help="directory of the lock certificates")
+    a.add_argument("--float", action="store_true", help="float API, state and arithmetic (default double)")
+    a.add_argument("--replay", action="store_true",
+                   help="build the library and replay every re-simulated scenario through it (needs make and cc); "
+                        "exit 1 when |du| exceeds 1e-9 V (double) or 1e-4 V (float)")
+    a.set_defaults(fn=cmd_export)
     a = sub.add_parser("robust", help="Monte-Carlo verification of a committed controller over plant perturbations")
     a.add_argument("spec")
     a.add_argument("--perturb", default="gain:10",

@@ -10,11 +10,11 @@ directory (``jobs`` there sets the default local pool size).
 """
 from __future__ import annotations
 
-import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import InputError
+from .project import find_root, read_config
 
 __all__ = ["Executor", "open_executor", "project_config"]
 
@@ -48,18 +48,9 @@ class Executor:
 
 
 def project_config(directory: str | Path = ".") -> dict:
-    """The ``[tool.synth]`` table of ``pyproject.toml`` in ``directory`` (empty when absent)."""
-    p = Path(directory) / "pyproject.toml"
-    if not p.is_file():
-        return {}
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{p}: not valid TOML ({exc})") from None
-    cfg = data.get("tool", {}).get("synth", {})
-    if not isinstance(cfg, dict):
-        raise InputError(f"{p}: [tool.synth] must be a table")
-    return cfg
+    """The ``[tool.synth]`` table of the project ``directory`` belongs to (see :mod:`synth.project`; empty
+    outside any project)."""
+    return read_config(find_root(directory))
 
 
 @contextmanager

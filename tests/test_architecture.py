@@ -98,3 +98,14 @@ def test_no_cycle_between_the_packages_of_the_pipeline():
     folded.setdefault("synth", set())
     cycles = _cycles(folded)
     assert not cycles, "cycles between units: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_every_package_is_installed_and_the_plant_library_ships_with_it():
+    """pyproject.toml lists the packages (the library's folder plants/ is mapped in as synth.plants)."""
+    import tomllib
+    root = Path(__file__).resolve().parents[1]
+    cfg = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "synth").rglob("*.py")
+             if "__pycache__" not in p.parts}
+    assert set(cfg["packages"]) == found | {"synth.plants"}
+    assert cfg["package-dir"] == {"synth.plants": "plants"} and cfg["package-data"] == {"synth.plants": ["*.yaml"]}

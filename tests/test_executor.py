@@ -1,5 +1,6 @@
 """Scale-out: the same results from this process, a local process pool and a Dask cluster (LocalCluster)."""
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -58,7 +59,16 @@ def test_config_key_and_unreachable_scheduler(tmp_path, monkeypatch, capsys):
     (tmp_path / "pyproject.toml").write_text('[tool.synth]\ndask = "tcp://127.0.0.1:9"\njobs = 2\ndask_timeout_s = 1\n')
     assert project_config() == {"dask": "tcp://127.0.0.1:9", "jobs": 2, "dask_timeout_s": 1}
     root = Path(__file__).resolve().parents[1]
-    code = main(["robust", str(root / "specs/ipmc1-position-pid.yaml"), "--controllers", str(root / "controllers"),
+    # [tool.synth] is the spec's project's: a spec of this project reads the table above
+    (tmp_path / "specs").mkdir()
+    shutil.copy(root / "specs/ipmc1-position-pid.yaml", tmp_path / "specs")
+    code = main(["robust", "specs/ipmc1-position-pid.yaml", "--controllers", str(root / "controllers"),
                  "--samples", "2"])
     err = capsys.readouterr().err
     assert code == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err and "Traceback" not in err
+    # ... and a spec of another project (this repository, whose pyproject.toml has no dask key) does not
+    assert project_config(root / "specs") == {}
+    code = main(["robust", str(root / "specs/ipmc1-position-pid.yaml"), "--controllers", str(root / "controllers"),
+                 "--samples", "2"])
+    err = capsys.readouterr().err
+    assert code in (0, 1) and "Dask" not in err, err  # a verdict on the members, run in this process

@@ -288,7 +288,7 @@ def plant_path(name: str) -> Path:
     p = Path(name)
     if p.suffix in (".yaml", ".yml") and p.is_file():
         return p
-    return ROOT / "synth" / "plants" / f"{Path(name).name}.yaml"
+    return ROOT / "plants" / f"{Path(name).name}.yaml"
 
 
 def skip_reason(path: Path) -> str | None:

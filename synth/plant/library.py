@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PlantError
+from ..project import LIBRARY as _LIBRARY
+from ..project import PlantFolder, find_root, plant_folders
 from ..strict import validate_document
 from ..units import UnitError, parse_quantity
 from ..yamlio import position_of, read_yaml
@@ -21,7 +23,7 @@ from .checks import run_checks
 from .model import Plant, form_to_discrete
 from .schema import InputDelay, PlantFile
 
-__all__ = ["load_plant", "plant_library_dir", "list_plants", "resolve_plant", "delayed"]
+__all__ = ["load_plant", "plant_library_dir", "list_plants", "plant_index", "resolve_plant", "delayed"]
 
 
 def delayed(G, samples: int):
@@ -59,62 +61,89 @@ def _delay_samples(pf, data, spath) -> int:
     return n
 
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[2]  # the directory holding the synth package
-LIBRARY = Path(__file__).resolve().parents[1] / "plants"  # shipped with the package (package data)
+LIBRARY = _LIBRARY  # the plant library shipped with synth (synth.project.LIBRARY)
 
 
 def plant_library_dir() -> Path:
-    """Directory of the plant library: ``$SYNTH_PLANTS`` when set, else the library shipped with the package."""
-    env = os.environ.get("SYNTH_PLANTS")
-    if env:
-        return Path(env)
+    """Directory of the plant library shipped with synth (package data; this source tree's ``plants/``)."""
     return LIBRARY
 
 
-def list_plants(directory: Path | None = None) -> list[str]:
-    """Names of all plants in the library, sorted."""
-    d = directory or plant_library_dir()
-    return sorted(p.stem for p in d.glob("*.yaml"))
+def _folders(folders) -> list:
+    return list(folders) if folders is not None else plant_folders(find_root())
 
 
-def resolve_plant(name: str, directory: Path | None = None) -> Path:
-    """Path of library plant ``name``; raises PlantError naming the closest match."""
+def plant_index(folders=None) -> dict:
+    """Every plant reachable by name: ``{name: (path, origin)}`` in search order (see :mod:`synth.project`).
+
+    Raises
+    ------
+    PlantError
+        Two different files with one plant name (both named); the same file reached twice is one plant.
+    """
+    index: dict = {}
+    for f in _folders(folders):
+        for p in sorted(f.path.glob("*.yaml")):
+            prev = index.get(p.stem)
+            if prev is None:
+                index[p.stem] = (p, f.origin)
+            elif prev[0].resolve() != p.resolve():
+                raise PlantError(f"plant {p.stem!r} is defined twice: {prev[0]} ({prev[1]}) and {p} ({f.origin}); "
+                                 "rename one of them")
+    return index
+
+
+def list_plants(folders=None) -> list[str]:
+    """Names of every plant reachable by name (the project's, ``$SYNTH_PLANTS``'s and the library's), sorted."""
+    return sorted(plant_index(folders))
+
+
+def resolve_plant(name: str, folders=None) -> Path:
+    """Path of the plant named ``name`` in ``folders`` (default: the current directory's project and the library);
+    raises PlantError naming the closest match."""
     import difflib
-    d = directory or plant_library_dir()
     if not isinstance(name, str) or not name or "/" in name or "\\" in name or name.startswith("."):
         raise PlantError(f"plant name {name!r} is not a library name (like 'ipmc1-position')")
-    p = d / f"{name}.yaml"
-    if not p.is_file():
-        names = list_plants(d)
-        close = difflib.get_close_matches(name, names, n=1)
+    if folders is not None and isinstance(folders, (str, Path)):
+        folders = [PlantFolder(Path(folders).resolve(), "library")]
+    fl = _folders(folders)
+    index = plant_index(fl)
+    if name not in index:
+        close = difflib.get_close_matches(name, list(index), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise PlantError(f"unknown plant {name!r}{hint} (library {d} has: {', '.join(names)})")
-    return p
+        where = ", ".join(f"{f.path} ({f.origin})" for f in fl)
+        raise PlantError(f"unknown plant {name!r}{hint} (searched {where}; they hold: {', '.join(sorted(index))})")
+    return index[name][0]
 
 
 def _display(path: Path) -> str:
     """Path as shown to users and written to certificates.
 
-    A plant of the packaged library is named by its place in the package (``synth/plants/x.yaml``,
-    the same on every machine, installed or not); any other file relative to the working
-    directory when inside it.
+    A plant of the library shipped with synth is named by its place in the installed package
+    (``synth/plants/x.yaml``: the same on every machine, installed or run from this source tree,
+    whose ``plants/`` is that package data); any other file relative to the working directory
+    when inside it.
     """
     full = path.resolve()
-    for base in (PACKAGE_ROOT if full.is_relative_to(LIBRARY) else None, Path.cwd().resolve()):
-        if base is not None and full.is_relative_to(base):
-            return full.relative_to(base).as_posix()
+    if full.is_relative_to(LIBRARY.resolve()):
+        return (Path("synth") / "plants" / full.relative_to(LIBRARY.resolve())).as_posix()
+    base = Path.cwd().resolve()
+    if full.is_relative_to(base):
+        return full.relative_to(base).as_posix()
     return str(path)
 
 
-def load_plant(path_or_name: str | Path, directory: Path | None = None) -> Plant:
-    """Load a plant by library name or file path.
+def load_plant(path_or_name: str | Path, directory=None) -> Plant:
+    """Load a plant by name or file path.
 
     Parameters
     ----------
     path_or_name : str or Path
-        A library name (``ipmc1-position``) or a path to a plant YAML file.
-    directory : Path, optional
-        Plant library directory (default :func:`plant_library_dir`).
+        A plant name (``ipmc1-position``) or a path to a plant YAML file.
+    directory : Path or list of PlantFolder, optional
+        Where names are looked up: one folder, or the search path of
+        :func:`synth.project.plant_folders` (default: the current directory's project, then
+        ``$SYNTH_PLANTS``, then the library).
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Schema of a plant file (the library in ``synth/plants/``, or a user's file): the model as published, and which form is used."""
+"""Schema of a plant file (the library in ``plants/``, shipped as ``synth/plants/``, or a user's file): the model as published, and which form is used."""
 from __future__ import annotations
 
 import math

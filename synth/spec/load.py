@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PlantError, SpecError
+from ..errors import InputError, PlantError, SpecError
 from ..plant.library import load_plant
+from ..project import find_root, plant_folders
 from ..problem import DesignProblem, ResolvedRequirements, ScenarioData, UncertaintySample
 from ..requirements import SCENARIO_FIELDS
 from ..sim.reference import ReferenceEvent as SimEvent
@@ -46,23 +47,31 @@ def load_spec(path: str | Path) -> tuple[Spec, object]:
 
 def _plant_for(name: str, data, spath: str, key: tuple = ("plant",)):
     loc = position_of(data, key, spath)
+    root = find_root(Path(spath).parent)
+    try:
+        folders = plant_folders(root)
+    except InputError as exc:
+        raise SpecError(exc.message, loc) from None
     if "/" in name or "\\" in name or name.endswith((".yaml", ".yml")):
-        # a plant file is named relative to the spec's own directory and stays inside it, so a spec
-        # and its plants move together and a spec cannot read files elsewhere on the machine
+        # a plant file is named relative to the spec's directory and stays inside the spec's project (the
+        # nearest directory above it with a pyproject.toml; without one, the spec's directory), so a project
+        # moves as a whole and a spec cannot read files elsewhere on the machine
         p = Path(name)
         home = Path(spath).parent.resolve()
+        fence, what = (root, f"the project root ({root})") if root is not None else \
+            (home, f"the spec's directory ({home}; no pyproject.toml above it marks a project root)")
         if p.is_absolute() or Path(name.replace("\\", "/")).is_absolute():
             raise SpecError(f"plant path {name!r} is absolute: give it relative to the spec's directory "
-                            f"({home}), or name a plant of the library", loc)
+                            f"({home}), or name a plant by its name", loc)
         full = (home / p).resolve()
-        if not full.is_relative_to(home):
-            raise SpecError(f"plant path {name!r} leaves the spec's directory ({home}): keep plant files in it or "
-                            "below it, or name a plant of the library", loc)
+        if not full.is_relative_to(fence):
+            raise SpecError(f"plant path {name!r} leaves {what}: keep plant files inside it, or name a plant by "
+                            "its name", loc)
         target = full
     else:
         target = name
     try:
-        return load_plant(target)
+        return load_plant(target, folders)
     except PlantError as exc:
         if exc.location is None:
             raise SpecError(exc.message, loc) from None

@@ -1,5 +1,5 @@
-# expect: leaves the spec's directory
-plant: ../../synth/plants/ipmc1-position.yaml
+# expect: leaves the project root
+plant: ../../../../../../../../../../../../etc/passwd
 controller: {family: pid}
 actuator: {min: -3 V, max: 3 V}
 requirements: {overshoot_max: 20 %}

@@ -1,4 +1,4 @@
-# expect: leaves the spec's directory
+# expect: leaves the project root
 plant: ../../../../etc/some-plant.yaml
 controller: {family: pid}
 actuator: {min: -3 V, max: 3 V}

@@ -1866,7 +1866,7 @@ def check_certificate(cert_path, root=None, plant_dir=None, spec_path=None, traj
         Repository root the certificate's relative paths (``spec``, plant ``file``) refer to
         (default: this repository).
     plant_dir : Path, optional
-        Directory of the plant library (default ``root/synth/plants``); plant files are looked up there by
+        Directory of the plant library (default ``root/plants``); plant files are looked up there by
         file name, so a test can point the checker at modified copies.
     spec_path : Path, optional
         Use this spec file instead of ``root/cert["spec"]``.
@@ -1930,7 +1930,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     report = CheckReport(cert_path.name)
     cx = _Ctx(cert_path, cert, report)
     _strict_json(cx, cert_path)
-    plant_dir = Path(plant_dir) if plant_dir else root / "synth" / "plants"
+    plant_dir = Path(plant_dir) if plant_dir else root / "plants"
     # ---- 1. files and hashes
     spec_file = Path(spec_path) if spec_path else root / cert["spec"]
     if not spec_file.is_file():

@@ -74,7 +74,7 @@ def test_changed_gain_consistently(tmp_path):
 
 def test_changed_plant_file(tmp_path):
     plants = tmp_path / "plants"
-    shutil.copytree(ROOT / "synth" / "plants", plants)
+    shutil.copytree(ROOT / "plants", plants)
     f = plants / "ipmc1-position.yaml"
     text = f.read_text(encoding="utf-8")
     assert "den: [1, -1.579, 1.344, -1.252, 0.4918]" in text
@@ -89,11 +89,11 @@ def test_changed_plant_file(tmp_path):
 
 def test_changed_plant_file_in_another_root(tmp_path):
     """The same edit found through an alternative repository root."""
-    for sub in ("synth/plants", "specs"):
+    for sub in ("plants", "specs"):
         shutil.copytree(ROOT / sub, tmp_path / sub)
     (tmp_path / "controllers").mkdir()
     shutil.copy(ROOT / "controllers" / f"{PID}.json", tmp_path / "controllers")
-    f = tmp_path / "synth" / "plants" / "ipmc1-position.yaml"
+    f = tmp_path / "plants" / "ipmc1-position.yaml"
     f.write_text(f.read_text(encoding="utf-8").replace("0.4995, -1.496", "0.4995, -1.497"), encoding="utf-8")
     msg = _fails(tmp_path / "controllers" / f"{PID}.json", root=tmp_path)
     assert "plant file sha256" in msg and "plant num" in msg, msg
