@@ -4,7 +4,9 @@ The pipeline, one module per concern, imports running one way: :mod:`synth.spec`
 -> :mod:`synth.plant` (identified models) -> :mod:`synth.problem` -> :mod:`synth.search`
 (batch evaluator, engine) -> :mod:`synth.families` (controllers) -> :mod:`synth.verify`
 (exact closed-loop checks) -> :mod:`synth.certificate` -> :mod:`synth.diagnosis` ->
-:mod:`synth.report`; :mod:`synth.pipeline` orchestrates, :mod:`synth.cli` is the command line.
+:mod:`synth.report`; :mod:`synth.pipeline` orchestrates, :mod:`synth.api` is the Python API
+(``synth.load_spec``, ``synth.compile``, ``synth.verify_certificate``, ``synth.load_plant``) and
+:mod:`synth.cli` the command line over it.
 """
 
 import os
@@ -15,3 +17,19 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
+
+# The Python API (synth.api), loaded on first use: `import synth` stays cheap for the command line.
+_API = ("load_spec", "load_plant", "compile", "verify_certificate", "verify_spec", "SpecFile", "PlantModel",
+        "Controller", "CompileResult", "VerifyResult")
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name):
+    if name in _API:
+        from . import api  # the API's modules (numpy, the spec loader) on first use, not at import
+        return getattr(api, name)
+    raise AttributeError(f"module 'synth' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

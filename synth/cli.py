@@ -417,28 +417,35 @@ def cmd_sequence(args) -> int:
 
 
 def cmd_verify(args) -> int:
+    from .api import verify_spec
     from .certificate import trajectories_of
-    from .lock import check_locked
     from .report.files import csv_text, staged_directory, write_text_atomic
     worst = 0
+    results = []
     for spec in args.specs:
         try:
-            res = check_locked(spec, args.controllers)
+            res = verify_spec(spec, args.controllers)
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             worst = 2
+            results.append((spec, str(exc)))
             continue
+        results.append((spec, res))
         print(f"{spec}: {'OK' if res.ok else 'FAILED'}")
         for m in res.messages:
             print(f"  {m}")
-        if args.out and res.verification is not None:
+        ver = res.check.verification if res.check is not None else None
+        if args.out and ver is not None:
             out = Path(args.out) / Path(spec).stem
             with staged_directory(out) as tmp:
-                for s, tr in zip(res.verification.scenarios, trajectories_of(res.verification)):
+                for s, tr in zip(ver.scenarios, trajectories_of(ver)):
                     write_text_atomic(tmp / f"{s.name}.csv", csv_text(tr))
             print(f"  wrote the re-simulated scenarios to {out}/")
         if not res.ok:
             worst = max(worst, 1)
+    if args.junit:
+        from .report.junit import write_verify_junit
+        write_verify_junit(args.junit, results)
     return worst
 
 
@@ -500,7 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(fn=cmd_report)
     a = sub.add_parser("verify", help="re-check checked-in certificates against the current specs and plants")
     a.add_argument("specs", nargs="+")
-    a.add_argument("--controllers", default="controllers")
+    a.add_argument("--controllers", default=None,
+                   help="directory of the lock certificates (default: controllers/ of each spec's project root)")
+    a.add_argument("--junit", help="write JUnit XML: one test suite per spec, one test case per requirement")
     a.add_argument("--out", help="also write each re-simulated scenario as OUT/<spec>/<scenario>.csv (t,r,y,u,u_cmd)")
     a.set_defaults(fn=cmd_verify)
     a = sub.add_parser("export", help="write the committed, re-verified controller of each spec as C (PID, LQR)")

@@ -156,3 +156,26 @@ def test_explain_prints_fixed_parameters_as_the_spec_gives_them(capsys, tmp_path
     assert re.search(r"^  q +fixed at 1$", out, re.M) and "log10 sigma" not in out and "horizon index" not in out
     assert main(["explain", "specs/ipmc1-position-pid.yaml"]) == 0
     assert "decision variables" in capsys.readouterr().out
+
+
+def test_verify_junit_has_one_case_per_requirement_and_fails_what_moved(capsys, tmp_path):
+    import xml.etree.ElementTree as ET
+    ctl = tmp_path / "controllers"
+    ctl.mkdir()
+    lock = json.loads(open("controllers/ipmc3-position-pid.json").read())
+    (ctl / "ipmc3-position-pid.json").write_text(json.dumps(lock))
+    bad = json.loads(json.dumps(lock))
+    bad["controller"]["state_space"]["D"] = [3.0 * v for v in bad["controller"]["state_space"]["D"]]
+    (ctl / "ipmc3-position-lqr.json").write_text(json.dumps(dict(bad, spec="specs/ipmc3-position-lqr.yaml")))
+    code = main(["verify", "specs/ipmc3-position-pid.yaml", "specs/ipmc3-position-lqr.yaml", "--controllers", str(ctl),
+                 "--junit", str(tmp_path / "v.xml")])
+    capsys.readouterr()
+    assert code == 1
+    suites = {s.get("name"): s for s in ET.parse(tmp_path / "v.xml").getroot()}
+    good = suites["specs/ipmc3-position-pid.yaml"]
+    n = sum(len(s["requirements"]) for s in lock["verification"]["scenarios"]) + \
+        len(lock["verification"]["frequency"]["requirements"]) + 1
+    assert int(good.get("tests")) == n and good.get("failures") == "0"
+    broken = suites["specs/ipmc3-position-lqr.yaml"]
+    assert int(broken.get("failures")) >= 1
+    assert any(tc.get("name") == "lock" and tc.find("failure") is not None for tc in broken)

@@ -7,7 +7,7 @@ from pathlib import Path
 from .files import write_text_atomic
 from .pages import requirements_rows
 
-__all__ = ["junit_xml", "write_junit"]
+__all__ = ["junit_xml", "write_junit", "verify_junit_xml", "write_verify_junit"]
 
 
 def junit_xml(results: list) -> str:
@@ -56,4 +56,57 @@ def junit_xml(results: list) -> str:
 
 
 def write_junit(path: str | Path, results: list) -> None:
+    """Write :func:`junit_xml` atomically."""
     write_text_atomic(path, junit_xml(results))
+
+
+def verify_junit_xml(results: list) -> str:
+    """JUnit XML of ``synth verify``: per spec one test case per requirement (its re-verified value against its
+    limit) and one for the lock as a whole (hashes, values within tolerance, verdict).
+
+    ``results`` holds (spec, :class:`synth.api.VerifyResult` or an error message) pairs.
+    """
+    root = ET.Element("testsuites", name="synth verify")
+    total = failures = errors = 0
+    for spec, res in results:
+        suite = ET.SubElement(root, "testsuite", name=str(spec))
+        n = f = er = 0
+        if isinstance(res, str):
+            tc = ET.SubElement(suite, "testcase", classname=str(spec), name="load")
+            ET.SubElement(tc, "error", message=res).text = res
+            n, er = 1, 1
+        else:
+            ver = res.check.verification if res.check is not None else None
+            declared = set((res.certificate.expect_infeasible if res.certificate is not None else None) or [])
+            reqs = [] if ver is None else \
+                [(s.name, r) for s in ver.scenarios for r in s.requirements] + \
+                [(f"loop@{r.plant}" if r.plant else "loop", r) for r in ver.frequency_requirements]
+            for where, r in reqs:
+                step = f" step {r.step}" if r.step is not None else ""
+                tc = ET.SubElement(suite, "testcase", classname=str(spec), name=f"{where}{step}: {r.name}")
+                n += 1
+                if not r.passed and r.excused_by in declared:
+                    ET.SubElement(tc, "skipped", message=f"entailed by the proof {r.excused_by} the spec declares")
+                elif not r.passed:
+                    f += 1
+                    msg = f"{r.name} = {r.value:.6g} {r.unit}, limit {r.limit:g}"
+                    ET.SubElement(tc, "failure", message=msg, type="requirement").text = r.detail or msg
+            tc = ET.SubElement(suite, "testcase", classname=str(spec), name="lock")
+            n += 1
+            if not res.ok:
+                f += 1
+                msg = "; ".join(res.messages) or "the lock does not hold"
+                ET.SubElement(tc, "failure", message=msg, type="lock").text = msg
+        suite.set("tests", str(n))
+        suite.set("failures", str(f))
+        suite.set("errors", str(er))
+        total, failures, errors = total + n, failures + f, errors + er
+    root.set("tests", str(total))
+    root.set("failures", str(failures))
+    root.set("errors", str(errors))
+    return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def write_verify_junit(path: str | Path, results: list) -> None:
+    """Write :func:`verify_junit_xml` atomically."""
+    write_text_atomic(path, verify_junit_xml(results))

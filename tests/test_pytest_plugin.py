@@ -1,0 +1,82 @@
+"""`pytest --synth specs/` in a repository that is not this one: collects, passes, fails naming what broke.
+
+The plugin is the installed package's pytest11 entry point; it runs here in a pytest subprocess
+inside a project directory outside this repository (its own pyproject.toml, specs/, controllers/).
+"""
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import synth
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pytest(cwd: Path, *args):
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", *args],
+                       cwd=cwd, capture_output=True, text=True, timeout=300)
+    return r.returncode, r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ci-project")
+    (root / "pyproject.toml").write_text('[project]\nname = "fingers"\nversion = "0.1.0"\n')
+    (root / "specs").mkdir()
+    shutil.copy(ROOT / "tests/data/small-pid.yaml", root / "specs" / "finger3.yaml")
+    res = synth.compile(root / "specs" / "finger3.yaml", out_dir=root / "build", controllers_dir=root / "controllers")
+    assert res.verdict == "pass"
+    return root
+
+
+def test_off_unless_asked(project):
+    code, out = _pytest(project, "specs")
+    assert code == 5, out  # no tests collected: YAML files are not tests without --synth
+
+
+def test_the_committed_locks_pass_one_item_per_requirement(project):
+    code, out = _pytest(project, "--synth", "specs", "-rA")
+    assert code == 0, out
+    lock = json.loads((project / "controllers" / "finger3.json").read_text())
+    n = sum(len(s["requirements"]) for s in lock["verification"]["scenarios"]) + \
+        len(lock["verification"]["frequency"]["requirements"]) + 1
+    assert f"{n} passed" in out, out
+    assert "finger3.yaml::step-0.3mm step 0: overshoot" in out and "finger3.yaml::loop: phase_margin" in out
+
+
+def test_a_tightened_spec_fails_naming_the_spec(project, tmp_path):
+    p = tmp_path / "p"
+    shutil.copytree(project, p)
+    spec = p / "specs" / "finger3.yaml"
+    spec.write_text(spec.read_text().replace("overshoot_max: 20 %", "overshoot_max: 1 %"))
+    code, out = _pytest(p, "--synth", "specs")
+    assert code == 1, out
+    assert "spec changed since the lock was written: recompile" in out and "finger3.yaml" in out
+
+
+def test_a_lock_that_no_longer_meets_a_requirement_fails_with_its_value_and_limit(project, tmp_path):
+    p = tmp_path / "p"
+    shutil.copytree(project, p)
+    f = p / "controllers" / "finger3.json"
+    c = json.loads(f.read_text())
+    s = c["controller"]["state_space"]
+    s["C"] = [0.05 * x for x in s["C"]]  # the controller at a twentieth of its gain: far too slow
+    s["D"] = [0.05 * x for x in s["D"]] if isinstance(s["D"], list) else 0.05 * s["D"]
+    f.write_text(json.dumps(c))
+    code, out = _pytest(p, "--synth", "specs")
+    assert code == 1, out
+    assert "step-0.3mm step 0: rise_time: rise_time = 3.04" in out and "limit <= 2.5 s" in out, out
+
+
+def test_an_invalid_spec_is_one_failed_item_with_its_line(project, tmp_path):
+    p = tmp_path / "p"
+    shutil.copytree(project, p)
+    (p / "specs" / "broken.yaml").write_text("plant: ipmc3-position\ncontroler: {family: pid}\n")
+    code, out = _pytest(p, "--synth", "specs")
+    assert code == 1, out
+    assert "1 failed" in out and "broken.yaml:2:1" in out and "did you mean 'controller'" in out, out
+    assert "error" not in out.splitlines()[-1], out  # a failed item, not a collection error
