@@ -16,7 +16,7 @@ import os
 # against 2.5 s). Waiting passively costs nothing measurable on an idle machine. Set before numba starts OpenMP.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402  (after the OpenMP setting above)
 
 # The Python API (synth.api), loaded on first use: `import synth` stays cheap for the command line.
 _API = ("load_spec", "load_plant", "compile", "verify_certificate", "verify_spec", "SpecFile", "PlantModel",

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from . import __version__
+from .version import __version__
 from .errors import InputError
 from .families import controller_entry, design_from_entry
 from .families.base import Design

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from .version import __version__
 from .analysis.stepinfo import step_metrics
 from .errors import SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
