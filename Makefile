@@ -6,7 +6,7 @@ SYNTH  := $(VENV)/bin/synth
 SPECS  := $(wildcard specs/*.yaml)
 SEQS   := $(wildcard sequences/*.yaml)
 
-.PHONY: compile test verify bench clean constraints
+.PHONY: compile test verify bench clean constraints tradeoff
 
 # constraints.txt pins every package to the version the suite was last run with (reproducible installs)
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -38,6 +38,11 @@ clean:
 constraints: $(VENV)/.installed
 	{ sed -n '1,2p' constraints.txt; $(PY) -m pip freeze --all --exclude-editable | grep -v '^#\|^setuptools=='; } > constraints.txt.new
 	mv constraints.txt.new constraints.txt
+
+# the price of robustness: ipmc1-position-pid's worst settling against Ms (build/tradeoff/)
+tradeoff: $(VENV)/.installed
+	$(SYNTH) tradeoff specs/ipmc1-position-pid.yaml --vary peak_sensitivity_max --from 1.2 --to 3 --points 8 \
+		--out build/tradeoff --jobs 2
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/run.py 5

@@ -222,6 +222,8 @@ def main(reps: int = 5, quick: bool = False) -> None:
     lines += speed_section(results["synthesis"], reps)
     lines += simulator_section(results["simulator"], results["kernel_ab"])
     lines += mpc_step_section(results["mpc_steps"])
+    import bench_export
+    lines += ["## C export: step times (C vs Python, us per sample)", "", bench_export.run(), ""]
     lines += limits_section()
     lines += batch_section(results["batch"])
     lines += [f"Benchmark run took {time.time() - t0:.0f} s."]

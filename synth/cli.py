@@ -376,7 +376,53 @@ def cmd_robust(args) -> int:
               f"{rep['fraction_lower_bound']:.1%})")
         print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
               + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
+        for line in breakdown_lines(rep["breakdown"]):
+            print(f"  {line}")
     return 0 if rep["passed"] else 1
+
+
+def breakdown_lines(b: dict) -> list:
+    """The failure breakdown of a Monte-Carlo report as lines of text (see synth.verify.montecarlo)."""
+    out = []
+    u = b["unreachable"]
+    if u["members"]:
+        names = ", ".join(u["names"][:3]) + (f" and {u['members'] - 3} more" if u["members"] > 3 else "")
+        out.append(f"{u['members']} member(s) cannot reach a reference level at all (physics, not the controller): "
+                   f"{names}")
+    for r in b["by_requirement"]:
+        rel = "<=" if r["kind"] == "max" else ">="
+        out.append(f"{r['members']} fail {r['requirement']}: worst {_fmt(r['worst_value'])} {r['unit']} "
+                   f"({r['worst_member']}, {r['where']}), limit {rel} {r['limit']:g} {r['unit']}")
+    return out
+
+
+def cmd_tradeoff(args) -> int:
+    """``synth tradeoff``: one requirement or uncertainty amount swept, each point solved and verified."""
+    _resolve_executor(args)
+    from .executor import open_executor
+    from .spec.load import load_problem
+    from .tradeoff import tradeoff, write_tradeoff, VARIABLE_AMOUNTS
+    problem = load_problem(args.spec)
+    with open_executor(args.jobs, args.dask, args.dask_timeout_s, preload=("synth.pipeline",)) as ex:
+        pts = tradeoff(args.spec, args.vary, args.lo, args.hi, args.points, ex if ex.kind != "serial" else None)
+    unit = "%" if args.vary in VARIABLE_AMOUNTS else _req_unit(args.vary, problem)
+    csv, png = write_tradeoff(pts, args.spec, args.vary, args.out, unit, problem.objective)
+    if args.json:
+        print(dumps([p.__dict__ for p in pts]))
+    else:
+        print(f"{args.spec}: {problem.objective} against {args.vary} ({unit or 'no unit'}), {len(pts)} points")
+        for p in pts:
+            y = "-" if p.yield_lower_bound is None else f"{100 * p.yield_lower_bound:.1f} %"
+            print(f"  {args.vary} {p.value:<10.4g} {p.verdict:22s} objective {_fmt(p.objective):>8s}  "
+                  f"yield lower bound {y}  binding {p.binding or '-'}")
+        print(f"  wrote {csv} and {png}")
+    return 0
+
+
+def _req_unit(field: str, problem) -> str:
+    from .requirements import REQUIREMENTS
+    u = next(r.unit for r in REQUIREMENTS if r.field == field)
+    return problem.plant.output_unit if u == "output" else u
 
 
 def cmd_sequence(args) -> int:
@@ -450,7 +496,8 @@ def cmd_verify(args) -> int:
 
 
 def cmd_export(args) -> int:
-    """``synth export``: C code of committed, re-verified linear controllers; ``--replay`` checks it against the lock."""
+    """``synth export``: C code of committed, re-verified controllers (PID, LQR, MPC); ``--replay`` checks it against
+    the lock."""
     from .export.c import export_c, replay_exported
     scalar = "float" if args.float else "double"
     worst = 0
@@ -464,8 +511,22 @@ def cmd_export(args) -> int:
             ns = r["step_ns"]
             print(f"  replay {r['name']}: max |du| {r['max_abs_du_V']:.3g} V over {r['rows']} steps; step "
                   f"{ns['median']:.1f} ns median, {ns['p99']:.1f} ns p99, {ns['max']:.1f} ns max")
+            if "qp" in r:
+                q, cf = r["qp"], r["closed_form"]
+                print(f"    closed form {cf['rows']} samples, max |du| {cf['max_abs_du_V']:.3g} V (limit "
+                      f"{cf['tolerance_V']:g} V); QP {q['rows']} samples, max |du| {q['max_abs_du_V']:.3g} V (limit 2 x "
+                      f"bound + {cf['tolerance_V']:g} V, at most {q['tolerance_max_V']:.3g} V), {q['iterations_max']} "
+                      f"iterations at most, {q['fallback_rows']} fallbacks; QP step {q['step_ns']['median']:.0f} ns "
+                      f"median, {q['step_ns']['max']:.0f} ns max")
+                if not r.get("counts_agree", True):
+                    print(f"    QP counts {r['c_counts']} differ from the lock's {r['lock_counts']}")
         if not rep["passed"]:
-            print(f"  replay FAILED: max |du| {rep['max_abs_du_V']:.3g} V exceeds {rep['tolerance_V']:g} V ({scalar})")
+            if src.family == "mpc":
+                print(f"  replay FAILED: {sum(r.get('outside', 0) for r in rep['scenarios'])} samples outside their "
+                      f"tolerance ({scalar})")
+            else:
+                print(f"  replay FAILED: max |du| {rep['max_abs_du_V']:.3g} V exceeds {rep['tolerance_V']:g} V "
+                      f"({scalar})")
             worst = 1
     return worst
 
@@ -505,6 +566,19 @@ def build_parser() -> argparse.ArgumentParser:
     a = sub.add_parser("report", help="regenerate plots and reports of compiled specs from their certificates")
     a.add_argument("dirs", nargs="+", help="build/<spec> directories")
     a.set_defaults(fn=cmd_report)
+    a = sub.add_parser("tradeoff", help="re-solve a spec along one requirement or uncertainty amount: the price "
+                                         "of robustness as a curve (CSV and plot)")
+    a.add_argument("spec")
+    a.add_argument("--vary", required=True, help="a requirement field (e.g. peak_sensitivity_max) or an "
+                                                 "uncertainty amount (gain, pole_radius, time_constant)")
+    a.add_argument("--from", dest="lo", type=float, required=True, help="first value, in the requirement's unit")
+    a.add_argument("--to", dest="hi", type=float, required=True, help="last value")
+    a.add_argument("--points", type=int, default=5, help="number of values, at least 2 (default 5)")
+    a.add_argument("--out", default="build/tradeoff", help="writes OUT/<spec>-<NAME>.csv and .png")
+    a.add_argument("--jobs", type=int, default=None, help="local processes (default: [tool.synth] jobs, else 1)")
+    a.add_argument("--dask", default=None, help="Dask scheduler address")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(fn=cmd_tradeoff)
     a = sub.add_parser("verify", help="re-check checked-in certificates against the current specs and plants")
     a.add_argument("specs", nargs="+")
     a.add_argument("--controllers", default=None,
@@ -512,7 +586,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--junit", help="write JUnit XML: one test suite per spec, one test case per requirement")
     a.add_argument("--out", help="also write each re-simulated scenario as OUT/<spec>/<scenario>.csv (t,r,y,u,u_cmd)")
     a.set_defaults(fn=cmd_verify)
-    a = sub.add_parser("export", help="write the committed, re-verified controller of each spec as C (PID, LQR)")
+    a = sub.add_parser("export", help="write the committed, re-verified controller of each spec as C (PID, LQR, MPC)")
     a.add_argument("specs", nargs="+")
     a.add_argument("--lang", default="c", choices=["c"], help="target language (default c)")
     a.add_argument("--out", default="build/export", help="writes OUT/<stem>/ per spec (default build/export)")
@@ -520,12 +594,13 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--float", action="store_true", help="float API, state and arithmetic (default double)")
     a.add_argument("--replay", action="store_true",
                    help="build the library and replay every re-simulated scenario through it (needs make and cc); "
-                        "exit 1 when |du| exceeds 1e-9 V (double) or 1e-4 V (float)")
+                        "exit 1 when |du| exceeds 1e-9 V (double) or 1e-4 V (float) (an MPC's QP samples: twice the "
+                        "QP's error bound plus that)")
     a.set_defaults(fn=cmd_export)
     a = sub.add_parser("robust", help="Monte-Carlo verification of a committed controller over plant perturbations")
     a.add_argument("spec")
     a.add_argument("--perturb", default="gain:10",
-                   help="gain:PCT, pole_radius:PCT, rounding:DIGITS or interval (default gain:10)")
+                   help="gain:PCT, pole_radius:PCT, time_constant:PCT, rounding:DIGITS or interval (default gain:10)")
     a.add_argument("--samples", type=int, default=200)
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--jobs", "-j", type=int, default=None, help="verify member chunks on this many local processes")

@@ -35,7 +35,7 @@ from pathlib import Path
 from .analysis.limits import settling_time_lower_bound, limit_key
 from .certificate import read_certificate
 from .errors import InputError
-from .problem import DesignProblem
+from .problem import DesignProblem, unreachable_levels
 from .requirements import BY_NAME, REQUIREMENTS, SCENARIO, STEP, by_scope
 
 __all__ = ["PROOFS", "reachability_proofs", "step_bounds", "settling_proofs", "entailed", "limit_section",
@@ -60,25 +60,19 @@ def reachability_proofs(problem: DesignProblem) -> list:
     out = []
     named = _named(problem)
     for plant in named:
-        K = plant.dc_gain
-        if not math.isfinite(K):
-            continue
         unit = plant.output_unit
-        lo, hi = sorted((K * problem.u_min, K * problem.u_max))
         on = f" on {plant.name}" if len(named) > 1 else ""
-        for sc in problem.scenarios:
-            for ev in sc.events:
-                if not (lo - 1e-12 <= ev.value <= hi + 1e-12):
-                    need = ev.value / K if K != 0 else math.inf
-                    reach = hi if ev.value > 0 else lo
-                    out.append({
-                        "requirement": "steady_state_reachability", "scenario": sc.name, "plant": plant.name,
-                        "reference": ev.value, "unit": unit, "voltage_needed_V": need, "dc_gain": K,
-                        "largest_reachable": reach,
-                        "message": (f"scenario {sc.name!r}{on}: holding {ev.value:g} {unit} needs {need:.4g} V in steady "
-                                    f"state (DC gain {K:.4g} {unit}/V), outside the actuator limits [{problem.u_min:g}, "
-                                    f"{problem.u_max:g}] V; the largest reachable value is {reach:.4g} {unit}"),
-                    })
+        for name, value, K, lo, hi in unreachable_levels(problem, plant):
+            need = value / K if K != 0 else math.inf
+            reach = hi if value > 0 else lo
+            out.append({
+                "requirement": "steady_state_reachability", "scenario": name, "plant": plant.name,
+                "reference": value, "unit": unit, "voltage_needed_V": need, "dc_gain": K,
+                "largest_reachable": reach,
+                "message": (f"scenario {name!r}{on}: holding {value:g} {unit} needs {need:.4g} V in steady "
+                            f"state (DC gain {K:.4g} {unit}/V), outside the actuator limits [{problem.u_min:g}, "
+                            f"{problem.u_max:g}] V; the largest reachable value is {reach:.4g} {unit}"),
+            })
     return out
 
 

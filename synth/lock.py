@@ -59,7 +59,9 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
     is that verification already computed for the same controller in this process); the
     proofs of infeasibility are recomputed; every recorded requirement value must come out
     the same within :data:`VERIFY_REL_TOL` / :data:`VERIFY_ABS_TOL`, the verdict and the pass
-    counts of the uncertainty sets exactly.
+    counts of the uncertainty sets exactly. An MPC certificate whose law is not the embedded OSQP law
+    (:func:`synth.families.mpc.embedded_law_problems`: a lock written before the law was OSQP's generated
+    code) is refused before anything is re-simulated.
     """
     msgs = []
     lock = cert.get("spec", "the certificate")
@@ -74,6 +76,14 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
                         "recompile")
     if msgs:
         return LockCheck(False, msgs, None, cert)
+    entry = cert.get("controller") or {}
+    if entry.get("type") == "mpc":  # the law verified and exported is OSQP's embedded one; an older law is stale
+        from .families.mpc import embedded_law_problems
+        bad = embedded_law_problems(entry.get("law"), getattr(problem.controller, "osqp_max_iter", 4000))
+        if bad:
+            why = "; ".join(bad[:4]) + ("; ..." if len(bad) > 4 else "")
+            return LockCheck(False, [f"the MPC law of the certificate of {lock} is not the embedded OSQP law this "
+                                     f"synth verifies and exports ({why}): recompile with --relock"], None, cert)
     design = design_from_certificate(cert, problem)
     ver = verify(problem, design) if ver is None else ver
     cache = {e["key"]: e for e in cert.get("verification", {}).get("physical_limit", {}).get("entries", [])}

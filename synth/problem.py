@@ -7,6 +7,8 @@ what was asked.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -14,7 +16,7 @@ import numpy as np
 from .plant.model import Plant
 from .sim.closedloop import DiscreteSS, tf_to_ss
 
-__all__ = ["ResolvedRequirements", "ScenarioData", "DesignProblem", "UncertaintySample"]
+__all__ = ["ResolvedRequirements", "ScenarioData", "DesignProblem", "UncertaintySample", "unreachable_levels"]
 
 
 @dataclass(frozen=True)
@@ -111,3 +113,24 @@ class DesignProblem:
 
     def plant_ss(self) -> DiscreteSS:
         return tf_to_ss(self.plant.num, self.plant.den)
+
+
+def unreachable_levels(problem: "DesignProblem", plant: Plant) -> list:
+    """Reference levels of ``problem``'s scenarios that no admissible voltage holds in steady state on ``plant``.
+
+    For a plant with a finite DC gain K a level y needs u = y / K in steady state: it is
+    reachable iff u_min <= y / K <= u_max (1e-12 of slack for rounding). A plant with a pole
+    at z = 1 holds any level (K is infinite). One definition, used by the proofs of
+    :mod:`synth.diagnosis` and by the Monte-Carlo reports (:mod:`synth.verify.montecarlo`).
+
+    Returns
+    -------
+    list of tuple
+        (scenario name, level in the output unit, K, lowest and highest reachable level) per unreachable level.
+    """
+    K = plant.dc_gain
+    if not math.isfinite(K):
+        return []
+    lo, hi = sorted((K * problem.u_min, K * problem.u_max))
+    return [(sc.name, ev.value, K, lo, hi) for sc in problem.scenarios for ev in sc.events
+            if not (lo - 1e-12 <= ev.value <= hi + 1e-12)]

@@ -23,7 +23,7 @@ def parse_perturbation(text: str) -> tuple[str, float | None, int | None]:
     """``gain:20`` -> ("gain", 0.2, None); ``rounding:4`` -> ("rounding", None, 4); ``interval``."""
     kind, _, arg = text.partition(":")
     try:
-        if kind in ("gain", "pole_radius"):
+        if kind in ("gain", "pole_radius", "time_constant"):
             amount = float(arg.rstrip("%")) / 100
             if not 0 < amount < 1:
                 raise ValueError
@@ -34,7 +34,7 @@ def parse_perturbation(text: str) -> tuple[str, float | None, int | None]:
             return kind, None, None
     except ValueError:
         pass
-    raise InputError(f"--perturb: expected gain:PCT, pole_radius:PCT, rounding:DIGITS or interval, found {text!r}")
+    raise InputError(f"--perturb: expected gain:PCT, pole_radius:PCT, time_constant:PCT, rounding:DIGITS or interval, found {text!r}")
 
 
 def robustness_report(spec: str | Path, controllers_dir: str | Path = "controllers", kind: str = "gain",

@@ -1,4 +1,4 @@
-"""C export of a committed linear controller (PID, LQR), and the replay that checks it against the verified run.
+"""C export of a committed controller (PID, LQR, MPC), and the replay that checks it against the verified run.
 
 What is exported is what the lock certifies, nothing else: :func:`prepare` reads the committed
 certificate ``controllers/<spec>.json``, refuses a family with no C form, a failed verdict and a
@@ -32,6 +32,16 @@ run time from those three constant vectors.
 :func:`replay` builds the harness the export writes (``replay.c``) and runs it on scenario CSVs
 (``synth verify --out``'s columns t, r, y, u, u_cmd); :func:`replay_exported` first re-simulates
 the committed lock into a temporary directory with the writer ``synth verify --out`` uses.
+
+An MPC is not its linear state space (that is its unconstrained linearisation): :mod:`synth.export.mpc_c`
+writes OSQP's embedded code of the verified QP law under ``osqp/`` and synth's wrapper with the same API
+(one instance per process: the QP workspace is static). Its replay holds the closed-form samples to
+``REPLAY_TOL_V`` and the QP samples to twice the QP's error bound from OSQP's tolerances
+(:func:`synth.families.mpc.qp_error_bound`) plus that, and :func:`replay_exported` requires the lock's
+QP solves, fallbacks and (double) worst iterations. ``--float`` for an MPC builds the float law (OSQP's
+``OSQP_USE_FLOAT``) and replays it at export (:func:`mpc_float_check`, needs make and cc): written only
+within ``REPLAY_TOL_V["float"]`` on the closed-form samples, twice the bound plus that on the QP samples,
+and with the lock's QP solves and fallbacks.
 """
 from __future__ import annotations
 
@@ -58,18 +68,17 @@ from ..report.files import csv_text, staged_directory, write_text_atomic
 from ..sim.closedloop import DiscreteSS, two_input
 from ..sim.hybrid import bumpless_state
 from ..spec.load import load_problem
+from .ctext import CFLAGS, MPC_TIMING_PASSES, REPLAY_HELPERS_C, REPLAY_TOL_V, SCALARS
+from .ctext import lit as _lit
+from .mpc_c import MPCLaw, lock_counts, mpc_law, parse_replay_mpc, render_mpc
 from .rounding import float_replay_error
 
-__all__ = ["REPLAY_TOL_V", "LinearLaw", "CExport", "linear_law", "bumpless_matrices", "c_stem", "prepare",
-           "float_check", "render_c", "export_c", "write_scenario_csvs", "replay", "replay_exported"]
+__all__ = ["REPLAY_TOL_V", "CFLAGS", "LinearLaw", "MPCLaw", "CExport", "linear_law", "bumpless_matrices", "c_stem",
+           "prepare", "float_check", "render_c", "export_c", "write_scenario_csvs", "replay", "replay_exported"]
 
-# max |u_C - u_verified| a replay may show, V: a double build computes the verified arithmetic (rounding
-# only); a float build rounds every coefficient and every product to 24 bits, and its integrator carries
-# that rounding through the whole run (the replay is open loop: y comes from the file, nothing corrects it).
-# A float law beyond its limit is not written at all (export_c checks it with synth.export.rounding).
-REPLAY_TOL_V = {"double": 1e-9, "float": 1e-4}
-SCALARS = ("double", "float")
-CFLAGS = "-std=c99 -O2 -Wall -Wextra -Werror -ffp-contract=off"
+# REPLAY_TOL_V (synth.export.ctext): max |u_C - u_verified| a replay may show, V -- double: the verified
+# arithmetic (rounding only); float: every coefficient and product rounded to 24 bits (a float law beyond it
+# is not written at all); an MPC's QP samples: twice the QP's error bound plus that.
 DEFAULT_REPETITIONS = 64  # steps per timed sample in the harness: spreads clock_gettime's own cost (~20 ns)
 
 
@@ -127,7 +136,7 @@ class CExport:
     certificate: dict
     check: LockCheck           # the re-verification (its trajectories are what --replay compares with)
     problem: DesignProblem
-    law: LinearLaw
+    law: "LinearLaw | MPCLaw"  # MPC: synth.export.mpc_c.MPCLaw
 
     @property
     def family(self) -> str:
@@ -141,10 +150,11 @@ def c_stem(spec: str | Path) -> str:
 
 
 def _has_c_form(family: str) -> bool:
-    # a family whose certificate is rebuilt from its parameters (MPC: a QP every sample) is not the
-    # state space it records (that is its unconstrained linearisation); the others are exactly it
+    # a family whose certificate is rebuilt from its parameters is not the state space it records (that
+    # is its unconstrained linearisation): MPC has its own C form (synth.export.mpc_c: OSQP's embedded
+    # code and a wrapper); every other family is exactly its state space
     fam = REGISTRY.get(family)
-    return fam is not None and getattr(fam, "rebuild", None) is None
+    return fam is not None and (family == "mpc" or getattr(fam, "rebuild", None) is None)
 
 
 def linear_law(cert: dict, where: str = "certificate") -> LinearLaw:
@@ -227,7 +237,7 @@ def prepare(spec: str | Path, controllers: str | Path = "controllers") -> CExpor
     if entry is None:
         raise InputError(f"{lock}: the certificate holds no controller (verdict {cert.get('verdict')})")
     if not _has_c_form(entry["type"]):  # before the re-verification: it would not change the answer
-        raise InputError(f"{lock}: no C form for {entry['type']} controllers yet (pid and lqr export)")
+        raise InputError(f"{lock}: no C form for {entry['type']} controllers yet (pid, lqr and mpc export)")
     if cert.get("verdict") == "fail":
         raise InputError(f"{lock}: the certificate's verdict is fail: a controller that does not meet its spec is "
                          "not exported")
@@ -238,24 +248,16 @@ def prepare(spec: str | Path, controllers: str | Path = "controllers") -> CExpor
     problem = load_problem(spec)
     if problem.spec_sha256 != cert["spec_sha256"]:  # the spec changed between the check and now
         raise InputError(f"{spec} changed while it was exported: try again")
-    return CExport(spec, c_stem(spec), lock, hashlib.sha256(lock.read_bytes()).hexdigest(), cert, res, problem,
-                   linear_law(cert, str(lock)))
+    if entry["type"] == "mpc":
+        law = mpc_law(cert, problem, str(lock))
+    else:
+        law = linear_law(cert, str(lock))
+    return CExport(spec, c_stem(spec), lock, hashlib.sha256(lock.read_bytes()).hexdigest(), cert, res, problem, law)
 
 
 # ----------------------------------------------------------------------------------------------------------
 # C text
 # ----------------------------------------------------------------------------------------------------------
-def _lit(v: float, real: str) -> str:
-    """A C literal of ``v``: 17 significant digits (the double exactly); in a float build the float nearest
-    ``v`` in the fewest digits that name it (so the compiler's float is numpy's ``float32(v)``, no double rounding)."""
-    s = "%.17g" % v if real == "double" else str(np.float32(v))
-    if s.lstrip("-") in ("inf", "nan"):
-        raise InputError(f"the coefficient {v!r} has no {real} literal (outside the {real} range)")
-    if not any(ch in s for ch in ".e"):
-        s += ".0"  # "3" would be an int (and "3f" no literal at all)
-    return s + ("f" if real == "float" else "")
-
-
 def _sum(terms, real: str) -> str | None:
     """``c0 * v0 + c1 * v1 + ...`` left to right (C's + associates left, as the kernel's loop adds).
 
@@ -508,81 +510,7 @@ _REPLAY_C = r"""/* replay.c -- generated by synth @VERSION@: replays scenario CS
  * step is repeated REPS times on a copy of the state between two clock_gettime(CLOCK_MONOTONIC)
  * reads, which spreads the clock's own cost over REPS steps (the copy is counted with the step).
  */
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-
-#include "@S@.h"
-
-#define LINE_CHARS 4096
-
-typedef struct {
-    double *t, *r, *y, *u;
-    size_t n, cap;
-} rows_t;
-
-static int push(rows_t *rows, double t, double r, double y, double u)
-{
-    if (rows->n == rows->cap) {
-        size_t cap = rows->cap ? 2 * rows->cap : 4096;
-        double *nt = realloc(rows->t, cap * sizeof *nt);
-        if (nt) rows->t = nt;
-        double *nr = realloc(rows->r, cap * sizeof *nr);
-        if (nr) rows->r = nr;
-        double *ny = realloc(rows->y, cap * sizeof *ny);
-        if (ny) rows->y = ny;
-        double *nu = realloc(rows->u, cap * sizeof *nu);
-        if (nu) rows->u = nu;
-        if (!nt || !nr || !ny || !nu) return -1;
-        rows->cap = cap;
-    }
-    rows->t[rows->n] = t;
-    rows->r[rows->n] = r;
-    rows->y[rows->n] = y;
-    rows->u[rows->n] = u;
-    rows->n++;
-    return 0;
-}
-
-static void chomp(char *line)
-{
-    size_t k = strlen(line);
-    while (k && (line[k - 1] == '\n' || line[k - 1] == '\r' || line[k - 1] == ' ')) line[--k] = '\0';
-}
-
-/* want comma-separated numbers; 0 when the line holds exactly that many */
-static int numbers(const char *line, double *v, int want)
-{
-    const char *p = line;
-    char *end;
-    int i;
-    for (i = 0; i < want; i++) {
-        v[i] = strtod(p, &end);
-        if (end == p) return -1;
-        p = end;
-        if (i < want - 1) {
-            if (*p != ',') return -1;
-            p++;
-        }
-    }
-    return *p == '\0' ? 0 : -1;
-}
-
-static int by_value(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static double elapsed_ns(const struct timespec *a, const struct timespec *b)
-{
-    return (double)(b->tv_sec - a->tv_sec) * 1e9 + (double)(b->tv_nsec - a->tv_nsec);
-}
-
-int main(int argc, char **argv)
+""" + REPLAY_HELPERS_C + r"""int main(int argc, char **argv)
 {
     const char *path = NULL;
     long reps = 64;
@@ -737,6 +665,8 @@ def render_c(src: CExport, scalar: str = "double") -> dict[str, str]:
     """
     if scalar not in SCALARS:
         raise InputError(f"scalar type {scalar!r}: expected one of {', '.join(SCALARS)}")
+    if src.family == "mpc":
+        return render_mpc(src, scalar)
     S = src.stem
     files = {f"{S}.h": _header(src, scalar), f"{S}.c": _source(src, scalar), "Makefile": _makefile(src, scalar),
              "replay.c": _replay_c(src, scalar)}
@@ -783,7 +713,16 @@ def export_c(specs, out: str | Path, controllers: str | Path = "controllers", sc
         if src.stem in seen:
             errors.append(f"{spec}: its C name {src.stem} is also that of {seen[src.stem]}")
             continue
-        if scalar == "float":
+        if scalar == "float" and src.family == "mpc":
+            fc = mpc_float_check(src)
+            if not fc["passed"]:
+                errors.append(
+                    f"{spec}: no float form for this mpc: built in float (OSQP_USE_FLOAT) and replayed, "
+                    f"{fc['why']} (max |du| {fc['max_abs_du_V']:.3g} V; limit {REPLAY_TOL_V['float']:g} V on a "
+                    "closed-form sample, twice the QP bound plus that on a QP sample, and the lock's QP solves "
+                    "and fallbacks) -- export it in double")
+                continue
+        elif scalar == "float":
             fc = float_check(src)
             if not fc["passed"]:
                 big = float(np.max(np.abs(np.concatenate([src.law.A.ravel(), src.law.By, src.law.C]))))
@@ -807,6 +746,7 @@ def export_c(specs, out: str | Path, controllers: str | Path = "controllers", sc
             final = out / src.stem
             tmp = stack.enter_context(staged_directory(final))
             for name, text in render_c(src, scalar).items():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)  # an MPC's osqp/ tree
                 (tmp / name).write_text(text, encoding="utf-8")
             written.append((src, final))
     return written
@@ -838,6 +778,8 @@ def float_check(src: CExport) -> dict:
         ``max_abs_du_V`` (V), ``scenario`` (the worst), ``per_scenario`` ({name: V}), ``passed``
         (within ``REPLAY_TOL_V["float"]``).
     """
+    if src.family == "mpc":  # OSQP's iterations in float: built and replayed (mpc_float_check)
+        return mpc_float_check(src)
     cols = _scenario_columns(src)
     errs = float_replay_error(src.law, _compensated(src.law, "float"),
                               [(c["r"], np.asarray(c["y"]) + c.get("noise", 0.0), c["u"]) for _, c in cols])
@@ -907,25 +849,41 @@ def replay(export_dir: str | Path, csv_paths, *, repetitions: int = DEFAULT_REPE
     man = export_dir / "export.json"
     if not man.is_file():
         raise InputError(f"{export_dir}: not a synth C export (no export.json)")
-    scalar = json.loads(man.read_text(encoding="utf-8"))["scalar"]
+    manifest = json.loads(man.read_text(encoding="utf-8"))
+    scalar, mpc = manifest["scalar"], manifest.get("family") == "mpc"
     mk = _run(["make", "-s", "-C", str(export_dir), "replay"], f"{export_dir}")
     if mk.returncode != 0:
         raise InputError(f"{export_dir}: 'make replay' failed:\n{(mk.stderr or mk.stdout).strip()[-3000:]}")
+    # an MPC step is not repeatable on a copy of its state (static QP workspace): the harness runs the whole
+    # trajectory this many times instead, each step timed alone
+    reps = min(int(repetitions), MPC_TIMING_PASSES) if mpc else int(repetitions)
     rows = []
     for p in csv_paths:
         p = Path(p)
-        run = _run([str((export_dir / "replay").resolve()), "-n", str(int(repetitions)), str(p)], str(p))
+        run = _run([str((export_dir / "replay").resolve()), "-n", str(reps), str(p)], str(p))
         if run.returncode != 0:
             raise InputError(f"{p}: the replay harness refused it: {run.stderr.strip()}")
         kv = dict(line.split(" ", 1) for line in run.stdout.splitlines() if " " in line)
-        rows.append({"name": p.stem, "csv": str(p), "rows": int(kv["rows"]), "max_abs_du_V": float(kv["max_abs_du_V"]),
-                     "worst_t_s": float(kv["worst_t_s"]), "repetitions": int(kv["repetitions"]),
-                     "step_ns": {q: float(kv[f"step_ns_{q}"]) for q in ("median", "p99", "max")}})
+        row = {"name": p.stem, "csv": str(p), "rows": int(kv["rows"]), "max_abs_du_V": float(kv["max_abs_du_V"]),
+               "worst_t_s": float(kv["worst_t_s"]), "repetitions": int(kv["repetitions"]),
+               "step_ns": {q: float(kv[f"step_ns_{q}"]) for q in ("median", "p99", "max")}}
+        if mpc:
+            row.update(parse_replay_mpc(kv))
+            # every row within its own tolerance (closed form 1e-9 V; QP twice its bound): a NaN is outside
+            row["passed"] = row["outside"] == 0 and row["max_abs_du_V"] == row["max_abs_du_V"]
+        rows.append(row)
     tol = REPLAY_TOL_V[scalar]
     worst = max((r["max_abs_du_V"] for r in rows), default=0.0)
-    return {"scalar": scalar, "tolerance_V": tol, "max_abs_du_V": worst,
-            "passed": all(r["max_abs_du_V"] <= tol for r in rows),  # a NaN fails
-            "scenarios": rows}
+    out = {"scalar": scalar, "tolerance_V": tol, "max_abs_du_V": worst,
+           "passed": all(r["max_abs_du_V"] <= tol for r in rows),  # a NaN fails
+           "scenarios": rows}
+    if mpc:
+        out["family"] = "mpc"
+        out["passed"] = all(r["passed"] for r in rows)
+        out["closed_form_max_abs_du_V"] = max((r["closed_form"]["max_abs_du_V"] for r in rows), default=0.0)
+        out["qp_max_abs_du_V"] = max((r["qp"]["max_abs_du_V"] for r in rows), default=0.0)
+        out["qp_tolerance_max_V"] = max((r["qp"]["tolerance_max_V"] for r in rows), default=0.0)
+    return out
 
 
 def replay_exported(src: CExport, export_dir: str | Path, *, repetitions: int = DEFAULT_REPETITIONS) -> dict:
@@ -935,4 +893,60 @@ def replay_exported(src: CExport, export_dir: str | Path, *, repetitions: int = 
     the one ``synth verify --out`` writes), so the C law is compared with the certified run.
     """
     with tempfile.TemporaryDirectory(prefix="synth-replay-") as d:
-        return replay(export_dir, write_scenario_csvs(src, d), repetitions=repetitions)
+        rep = replay(export_dir, write_scenario_csvs(src, d), repetitions=repetitions)
+    if rep.get("family") == "mpc":  # the C law must also make the verified run's QP decisions
+        want = lock_counts(src.certificate)
+        for r in rep["scenarios"]:
+            w = want.get(r["name"], {})
+            got = {"qp_solves": r["qp"]["rows"] + r["qp"]["fallback_rows"], "qp_failures": r["qp"]["fallback_rows"]}
+            if rep["scalar"] == "double":  # the same OSQP arithmetic: the same iterations (float: its own)
+                got["qp_iterations_max"] = r["qp"]["iterations_max"]
+            r["lock_counts"], r["c_counts"] = w, got
+            r["counts_agree"] = all(w.get(k) == v for k, v in got.items())
+            if not r["counts_agree"]:
+                r["passed"] = False
+        rep["passed"] = all(r["passed"] for r in rep["scenarios"])
+    return rep
+
+
+def mpc_float_check(src, scalar: str = "float") -> dict:
+    """Build the ``scalar`` export of an MPC in a temporary directory and replay every re-simulated scenario.
+
+    An MPC's float law cannot be emulated without its compiler (OSQP's iterations in float), so the
+    check compiles it (needs ``make`` and ``cc``). It passes when every closed-form sample is within
+    ``REPLAY_TOL_V[scalar]`` of the verified voltage, every QP sample within twice its qp_bound plus that,
+    and the C law solves and falls back on the samples the lock counts (QP solves and fallbacks per scenario).
+
+    Returns
+    -------
+    dict
+        ``passed``, ``max_abs_du_V``, ``scenario`` (the worst), ``per_scenario`` ({name: V}), ``counts_agree``,
+        ``why`` (the first reason it failed, or None).
+    """
+    import shutil
+    if shutil.which("make") is None or shutil.which("cc") is None:
+        return {"passed": False, "max_abs_du_V": float("nan"), "scenario": None, "per_scenario": {},
+                "counts_agree": False, "why": "the check of an mpc float law builds it, and make or cc is missing"}
+    with tempfile.TemporaryDirectory(prefix="synth-mpc-float-") as d:
+        out = Path(d) / src.stem
+        for name, text in render_mpc(src, scalar).items():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            (out / name).write_text(text, encoding="utf-8")
+        rep = replay(out, write_scenario_csvs(src, Path(d) / "csv"), repetitions=1)
+    want = lock_counts(src.certificate)
+    per, why, agree = {}, None, True
+    for r in rep["scenarios"]:
+        per[r["name"]] = r["max_abs_du_V"]
+        w = want.get(r["name"], {})
+        if (w.get("qp_solves"), w.get("qp_failures")) != (r["qp"]["rows"] + r["qp"]["fallback_rows"],
+                                                          r["qp"]["fallback_rows"]):
+            agree = False
+            why = why or (f"{r['name']}: {r['qp']['rows'] + r['qp']['fallback_rows']} QP solves, "
+                          f"{r['qp']['fallback_rows']} fallbacks in {scalar}; the lock: {w.get('qp_solves')}, "
+                          f"{w.get('qp_failures')}")
+        if not r["passed"]:
+            why = why or (f"{r['name']}: {r['outside']} samples outside their tolerance (closed form "
+                          f"{r['closed_form']['max_abs_du_V']:.3g} V, QP {r['qp']['max_abs_du_V']:.3g} V)")
+    worst = max(per, key=lambda k: (per[k] != per[k], per[k])) if per else None
+    return {"passed": bool(rep["passed"] and agree), "max_abs_du_V": per[worst] if worst else 0.0, "scenario": worst,
+            "per_scenario": per, "counts_agree": agree, "why": why}

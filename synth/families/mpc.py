@@ -19,6 +19,17 @@ The unconstrained minimiser is computed first: when it satisfies every bound it 
 QP's solution (the QP is convex), and OSQP is called only otherwise. A failed solve
 (iteration limit, infeasible) falls back to the shifted previous plan and is counted.
 
+The verified law is the one OSQP's generated C code runs (``osqp.OSQP.codegen``, embedded mode 1,
+"vectors": P and A fixed, q, l, u updated), so that what is verified is what ``synth export --lang c``
+puts on the rig (:data:`EMBEDDED_SETTINGS`, :data:`EMBEDDED_FORM`): a fixed ADMM step rho (no adaptive
+rho: embedded mode 1 has none), no solution polishing (embedded code has none), a fixed iteration limit
+and fixed tolerances, termination checked every ``check_termination`` iterations on the unscaled
+residuals; q is updated at every QP sample, l and u only with a slew limit (where they move with the
+previous voltage); warm start sets x to the shifted previous plan (``osqp_warm_start(x, NULL)``: z = A x,
+the duals y as the last solve left them); :meth:`MPCController.reset` sets x = z = y = 0 (a run starts
+from the same solver state whatever ran before). Iteration counts are deterministic (they are in the
+lock); times are not (build-only ``timing``).
+
 Horizon and weights are chosen by a search whose every candidate is verified exactly.
 Frequency-domain margins are those of the MPC's unconstrained law (a linear controller,
 exact whenever the limits are inactive); the time-domain checks run the QP in the loop.
@@ -43,7 +54,22 @@ from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
 from .base import Design, EngineOptions, Tightening, engine_report, run_engine
 
-__all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize"]
+__all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
+           "embedded_law_problems", "qp_error_bound"]
+
+# The QP law that is verified is the one OSQP's embedded C code (codegen, embedded mode 1) runs.
+EMBEDDED_FORM = "osqp-embedded-1"
+# every OSQP setting that shapes the iterates, as the generated code runs them (max_iter: the spec's osqp_max_iter)
+EMBEDDED_SETTINGS = {
+    "rho": 0.1,                  # ADMM step, fixed (OSQP's default value; adaptive rho is off, as embedded mode 1 has it)
+    "adaptive_rho": False,
+    "polishing": False,          # embedded code has no polishing
+    "sigma": 1e-6, "alpha": 1.6, "scaling": 10, "rho_is_vec": True,
+    "eps_abs": 1e-6, "eps_rel": 1e-6, "eps_prim_inf": 1e-4, "eps_dual_inf": 1e-4,
+    "check_termination": 25,     # termination checked every 25 iterations, on the unscaled residuals
+    "scaled_termination": False, "check_dualgap": True,
+    "warm_starting": True,
+}
 
 
 class MPCWeights(StrictModel):
@@ -97,6 +123,7 @@ class StepStats:
     osqp_iters_max: int = 0
     failures: int = 0
     fallback_samples: list = field(default_factory=list)
+    qp_log: list = field(default_factory=list)  # (sample, iterations, OSQP status) of every QP solve of the run
 
 
 class MPCController:
@@ -134,13 +161,15 @@ class MPCController:
             rows.append(sp.csc_matrix(Dm))
         self.Acon = sp.vstack(rows, format="csc")
         self.solver = osqp.OSQP()
-        self.settings = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": int(max_iter), "warm_starting": True,
-                         "polishing": True, "verbose": False,
-                         # a fixed rho-update interval (iterations): OSQP's default (0) times the setup, which
-                         # would make the iterates, and so the certificate, depend on the machine's speed
-                         "adaptive_rho_interval": 25}
-        self.solver.setup(sp.triu(sp.csc_matrix(H), format="csc"), np.zeros(N), self.Acon,
-                          self._lower(0.0), self._upper(0.0), **self.settings)
+        # the embedded law (module docstring): nothing depends on the machine's speed (no adaptive rho, whose
+        # default interval times the setup; the time limit is OSQP's 1e10 s, and embedded code has no timer)
+        self.settings = {**EMBEDDED_SETTINGS, "max_iter": int(max_iter), "verbose": False}
+        self._setup_args = (sp.triu(sp.csc_matrix(H), format="csc"), np.zeros(N), self.Acon, self._lower(0.0),
+                            self._upper(0.0))
+        self.solver.setup(*self._setup_args, **self.settings)
+        self.m = self.Acon.shape[0]
+        # OSQP's primal tolerance at |x| = the larger limit: a QP plan entry this close to a limit is put on it
+        self.snap = float(self.settings["eps_abs"] + self.settings["eps_rel"] * max(abs(umin), abs(umax)))
         # steady-state target map: [I-A, -B; C, 0] [xs; us] = [0; r - d]
         M = np.block([[np.eye(n) - A, -self.B], [self.C, np.zeros((1, 1))]])
         self.target = np.linalg.solve(M, np.concatenate([np.zeros(n), [1.0]]))
@@ -170,11 +199,13 @@ class MPCController:
         return np.concatenate([hi, ds])
 
     def reset(self):
+        """At rest, as verified: observer and plan zero, and OSQP's iterates x = z = y = 0 (duals included)."""
         self.xa = np.zeros(self.n + 1)
         self.u_prev = 0.0
         self.plan = np.zeros(self.N)
         self.k = 0
         self.stats = StepStats()
+        self.solver.warm_start(x=np.zeros(self.N), y=np.zeros(self.m))
 
     def _unconstrained_map(self):
         """U_unc = KU [xf[:n]; r - xf[n]; u_prev]: the unconstrained plan as one matrix (built once)."""
@@ -211,14 +242,21 @@ class MPCController:
             ok = np.all(np.abs(dU) <= self.slew * self.Ts + 1e-12)
         if not ok:
             f = -(self.Hfull @ U)  # the QP's linear term: U_unc = -H^-1 f
-            self.solver.update(q=f, l=self._lower(self.u_prev), u=self._upper(self.u_prev))
+            if self.slew is None:  # the box is constant: only q changes (as the exported C law does)
+                self.solver.update(q=f)
+            else:
+                self.solver.update(q=f, l=self._lower(self.u_prev), u=self._upper(self.u_prev))
             self.solver.warm_start(x=np.concatenate([self.plan[1:], self.plan[-1:]]))
             res = self.solver.solve(raise_error=False)
             st = self.stats
             st.osqp_calls += 1
             st.osqp_iters_max = max(st.osqp_iters_max, int(res.info.iter))
+            st.qp_log.append((self.k, int(res.info.iter), int(res.info.status_val)))
             if res.info.status_val == 1 and res.x is not None and np.all(np.isfinite(res.x)):
-                U = np.clip(res.x, self.umin, self.umax)
+                # on the limit: x is ADMM's iterate, within the primal tolerance of the box point z (which is on
+                # the limit wherever that bound is active); an entry that close to a limit is put on it
+                U = np.asarray(res.x, float)
+                U = np.where(U >= self.umax - self.snap, self.umax, np.where(U <= self.umin + self.snap, self.umin, U))
             else:
                 st.failures += 1
                 st.fallback_samples.append(self.k)
@@ -240,7 +278,8 @@ class MPCController:
                      "check_dualgap"}
             settings = {k: (bool(v) if k in flags else (v.item() if hasattr(v, "item") else v)) for k, v in
                         ((k, getattr(full, k)) for k in dir(full) if not k.startswith("_"))
-                        if isinstance(v, (int, float, bool, np.integer, np.floating))}
+                        if isinstance(v, (int, float, bool, np.integer, np.floating))
+                        and not hasattr(v, "name")}  # enums (the linear-system solver type): not numbers
         except AttributeError:
             pass
         return {"A": self.A.tolist(), "B": self.B[:, 0].tolist(), "C": self.C[0].tolist(), "Q": self.Q.tolist(),
@@ -261,7 +300,43 @@ class MPCController:
                 "shortcut": "the unconstrained minimiser is applied when it meets every bound (it is then the QP's solution)",
                 "fallback": "when OSQP's status is not 'solved' the shifted previous plan is applied (metrics: "
                             "qp_fallback_samples)",
+                "embedded": {
+                    "form": EMBEDDED_FORM,
+                    "code": "OSQP's generated C code, embedded mode 1 (vectors): P and A fixed at setup (scaled, "
+                            "factored), q, l, u updated; no adaptive rho, no polishing",
+                    "sample": "closed form U = KU z first (1e-12 V slack on every bound); only when it violates "
+                              "a bound: q = -H U, l and u only with a slew limit, warm start x = (U_prev[1:], "
+                              "U_prev[N-1]) with z = A x and y as the last solve left them, solve; status "
+                              "'solved' (1): U = x with every entry within snap_V of a limit (or beyond it) on "
+                              "that limit, else the fallback; u = clip(U[0])",
+                    "snap_V": self.snap,
+                    "reset": "x = z = y = 0 (osqp_warm_start with zeros), observer and plan zero",
+                    "iteration_limit": int(self.settings["max_iter"]),
+                    "worst_case": "the most ADMM iterations a QP took in verification is each scenario's "
+                                  "metrics.qp_iterations_max (deterministic); the step times measured are the "
+                                  "build certificate's timing (machine dependent, never in the lock)"},
                 "solver": {"name": "osqp", **settings}}
+
+    def fresh_solver(self) -> "osqp.OSQP":
+        """A new OSQP set up exactly as this law's (same P, q = 0, A, l, u, settings), before any solve: the
+        state OSQP's code generator writes as the embedded workspace (:mod:`synth.export.mpc_c`)."""
+        s = osqp.OSQP()
+        s.setup(*self._setup_args, **self.settings)
+        return s
+
+    def qp_error_constants(self) -> dict:
+        """Constants of the bound on |u - u*| of one OSQP solve that returned 'solved' (see
+        :func:`qp_error_bound`); ``derived`` False with a slew limit (general constraints: no bound)."""
+        P = self.Hfull
+        ev = np.linalg.eigvalsh(P)
+        Pinv_diag = np.diag(np.linalg.inv(P))
+        umax = max(abs(self.umin), abs(self.umax))
+        eps_abs, eps_rel = float(self.settings["eps_abs"]), float(self.settings["eps_rel"])
+        eps_p = (eps_abs + eps_rel * umax) / (1.0 - eps_rel)
+        return {"eps_abs": eps_abs, "eps_rel": eps_rel, "u_abs_max": umax, "eps_p": eps_p, "snap": self.snap,
+                "P_norm_inf": float(np.max(np.sum(np.abs(P), axis=1))), "lambda_min": float(ev[0]),
+                "lambda_max": float(ev[-1]), "c0": float(math.sqrt(Pinv_diag[0])),
+                "c_max": float(math.sqrt(np.max(Pinv_diag))), "N": int(self.N), "derived": self.slew is None}
 
     def linear_equivalent(self) -> DiscreteSS:
         """The unconstrained law as a two-input (r, y) -> u LTI controller; states [x_hat(k|k-1); d_hat; u_prev].
@@ -278,6 +353,67 @@ class MPCController:
         A, B2, C, D, _ = law_state_space(self.Aa, self.Ba[:, 0], self.Ca[0], self.Mk[:, 0], kx, kd, ku,
                                          _kdd(self.disturbance, kd, ku))
         return DiscreteSS(A, B2, C, D)
+
+
+def qp_error_bound(k: dict, q_inf: float, entry: str = "u") -> float:
+    """Bound on |U_j - U*_j| (V) of a plan OSQP returned with status 'solved' (box constraints), U*: the QP's exact solution.
+
+    U is OSQP's x with every entry within ``snap`` of a limit (or beyond it) on that limit. OSQP stops when
+    ``||x - z||_inf <= eps_p`` and ``||P x + q + y||_inf <= eps_d`` on the unscaled residuals (A = I;
+    ``scaled_termination`` off), with z in the box and y in its normal cone at z (ADMM's z and y updates make
+    that exact). Then z is the exact solution of the QP with the linear term ``q - r_d - P (z - x)``, and the
+    QP's solution moves with its linear term as a projection in the P norm:
+    ``||U*(q1) - U*(q2)||_P <= ||q1 - q2||_{P^-1}``, ``|e_j' d| <= sqrt((P^-1)_jj) ||d||_P``. So
+
+        |U_j - U*_j| <= snap + eps_p + sqrt((P^-1)_jj) sqrt(N) (eps_d / sqrt(lambda_min(P)) + sqrt(lambda_max(P)) eps_p)
+
+    with (x within eps_p of the box, |z| <= Umax = max |u limit|, ||y|| <= ||P x|| + ||q|| + eps_d)
+    ``eps_p <= (eps_abs + eps_rel Umax) / (1 - eps_rel)`` and
+    ``eps_d <= (eps_abs + eps_rel (||P||_inf (Umax + eps_p) + ||q||_inf)) / (1 - eps_rel)``.
+    ``entry`` "u" (j = 0, the applied voltage) or "plan" (the largest over j). Infinite when not derived.
+    """
+    if not k.get("derived"):
+        return math.inf
+    c = k["c0"] if entry == "u" else k["c_max"]
+    eps_p = k["eps_p"]
+    eps_d = (k["eps_abs"] + k["eps_rel"] * (k["P_norm_inf"] * (k["u_abs_max"] + eps_p) + q_inf)) / (1.0 - k["eps_rel"])
+    return k["snap"] + eps_p + c * math.sqrt(k["N"]) * (eps_d / math.sqrt(k["lambda_min"])
+                                                        + math.sqrt(k["lambda_max"]) * eps_p)
+
+
+def embedded_law_problems(law: dict | None, max_iter: int) -> list[str]:
+    """Why a certificate's ``controller.law`` is not the embedded law this synth verifies and exports ([] if it is).
+
+    The law must name :data:`EMBEDDED_FORM` and state every setting of :data:`EMBEDDED_SETTINGS` and the
+    iteration limit ``max_iter`` (the spec's ``osqp_max_iter``); numbers are compared to 1e-9 relative (a lock
+    moved by a few units in the last place still holds), flags and counts exactly.
+    """
+    if not isinstance(law, dict):
+        return ["it holds no QP law (controller.law)"]
+    out = []
+    form = (law.get("embedded") or {}).get("form") if isinstance(law.get("embedded"), dict) else None
+    if form != EMBEDDED_FORM:
+        out.append(f"law.embedded.form is {'missing' if form is None else repr(form)}, expected {EMBEDDED_FORM!r} "
+                   "(OSQP's generated code: fixed rho, no polishing)")
+    sol = law.get("solver") if isinstance(law.get("solver"), dict) else {}
+    snap = (law.get("embedded") or {}).get("snap_V") if isinstance(law.get("embedded"), dict) else None
+    lim = [law.get("u_min"), law.get("u_max")]
+    if all(isinstance(v, (int, float)) for v in lim):
+        want_snap = EMBEDDED_SETTINGS["eps_abs"] + EMBEDDED_SETTINGS["eps_rel"] * max(abs(v) for v in lim)
+        if not (isinstance(snap, (int, float)) and math.isclose(snap, want_snap, rel_tol=1e-9, abs_tol=0.0)):
+            out.append(f"law.embedded.snap_V is {snap!r}, the embedded law's is {want_snap!r} (QP plan entries that "
+                       "close to a limit are put on it)")
+    want = {**EMBEDDED_SETTINGS, "max_iter": int(max_iter)}
+    for k, v in want.items():
+        have = sol.get(k)
+        if isinstance(v, bool) or isinstance(v, int):
+            same = type(have) is type(v) and have == v
+        else:
+            same = isinstance(have, (int, float)) and not isinstance(have, bool) and math.isclose(
+                float(have), v, rel_tol=1e-9, abs_tol=0.0)
+        if not same:
+            out.append(f"solver.{k} is {have!r}, the embedded law's is {v!r}")
+    return out
 
 
 def _kdd(disturbance: str, kd, ku):

@@ -1,4 +1,4 @@
-"""Sampled uncertainty sets around an identified model: gain, pole radius, coefficient rounding, interval boxes.
+"""Sampled uncertainty sets around an identified model: gain, pole radius, time constants, rounding, intervals.
 
 Every member is a :class:`~synth.plant.model.Plant` (same sample time, unit and band as
 the model it perturbs) named ``<plant>~<kind>[i]``, drawn from a seeded generator, so a
@@ -56,6 +56,25 @@ def _radius_scaled(plant, f: float) -> DiscreteTF:
     return DiscreteTF(num, den, plant.Ts)
 
 
+def _time_constants_scaled(plant, f: float) -> DiscreteTF:
+    """Every pole's continuous-time time constant times ``f``, the low-frequency gain kept.
+
+    A pole z = exp(s Ts) moves to exp(s Ts / f): a real pole's time constant -1/s and a complex
+    pair's 1/omega_n are scaled by ``f`` with the damping ratio kept; an unstable pole stays
+    unstable. Poles at z = 1 (integrators) and at z = 0 (pure delays) are structural and stay; a
+    pole on the negative real axis has no continuous-time counterpart (it is a sampling artefact)
+    and stays too.
+    """
+    p = np.asarray(plant.poles(), complex)
+    keep = (np.abs(p - 1.0) <= 1e-6) | (np.abs(p) <= 1e-12) | ((np.abs(p.imag) <= 1e-12) & (p.real < 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        moved = np.exp(np.log(np.where(keep, 1.0, p)) / f)
+    p = np.where(keep, p, moved)
+    den = np.real(np.poly(p)) * plant.den[0]
+    num = plant.num * low_frequency_gain(plant.num, plant.den) / low_frequency_gain(plant.num, den)
+    return DiscreteTF(num, den, plant.Ts)
+
+
 def rounding_half_unit(c: np.ndarray, digits: int) -> np.ndarray:
     """Half a unit in the ``digits``-th significant digit of each coefficient (0 for exact zeros)."""
     c = np.asarray(c, float)
@@ -76,7 +95,9 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
     kind : {"gain", "pole_radius", "rounding", "interval"}
         ``gain``: numerator times a factor uniform in [1 - amount, 1 + amount];
         ``pole_radius``: every pole's radius times such a factor (clipped below 1), numerator
-        rescaled so the DC gain is kept; ``rounding``: every numerator and denominator
+        rescaled so the DC gain is kept; ``time_constant``: every pole's continuous-time time
+        constant times such a factor (complex pairs by their natural frequency), DC gain kept;
+        ``rounding``: every numerator and denominator
         coefficient (except the monic leading 1) uniform within half a unit of its
         ``digits``-th significant digit; ``interval``: coefficients uniform in the plant's
         continuous coefficient boxes, discretised with the plant file's method.
@@ -110,7 +131,7 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
                 G = DiscreteTF(G.num, np.concatenate([G.den, np.zeros(delay)]), G.Ts)
             out.append(replace(plant, tf=G, name=f"{plant.name}~interval[{tagk}{i}]", checks=()))
         return out
-    if kind in ("gain", "pole_radius") and (amount is None or not 0 < amount < 1):
+    if kind in ("gain", "pole_radius", "time_constant") and (amount is None or not 0 < amount < 1):
         raise InputError(f"a {kind} perturbation needs an amount between 0 and 100 %")
     if kind == "rounding" and (digits is None or digits < 1):
         raise InputError("a rounding perturbation needs digits >= 1")
@@ -124,6 +145,10 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             f = rng.uniform(1 - amount, 1 + amount)
             G = _radius_scaled(plant, f)
             tag = f"x{f:.4f}"
+        elif kind == "time_constant":
+            f = rng.uniform(1 - amount, 1 + amount)
+            G = _time_constants_scaled(plant, f)
+            tag = f"x{f:.4f}"
         elif kind == "rounding":
             hn = rounding_half_unit(num0, digits)
             hd = rounding_half_unit(den0, digits)
@@ -133,19 +158,23 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             G = DiscreteTF(num, den, plant.Ts)
             tag = ""
         else:
-            raise InputError(f"unknown perturbation {kind!r}; expected gain, pole_radius, rounding or interval")
+            raise InputError(f"unknown perturbation {kind!r}; expected gain, pole_radius, time_constant, rounding or "
+                             "interval")
         out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tagk}{i}]{tag}", checks=()))
     return out
 
 
 def corner_plants(plant, kind: str, amount: float) -> list:
-    """The two extreme members of a ``gain`` or ``pole_radius`` set: factor 1 - amount and 1 + amount (named ``[lo]``/``[hi]``)."""
+    """The two extreme members of a ``gain``, ``pole_radius`` or ``time_constant`` set: factor 1 - amount and 1 + amount
+    (named ``[lo]``/``[hi]``)."""
     out = []
     for tag, f in (("lo", 1.0 - amount), ("hi", 1.0 + amount)):
         if kind == "gain":
             G = DiscreteTF(plant.num * f, plant.den, plant.Ts)
         elif kind == "pole_radius":
             G = _radius_scaled(plant, f)
+        elif kind == "time_constant":
+            G = _time_constants_scaled(plant, f)
         else:
             raise InputError(f"a {kind} set has no corners")
         out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tag}]x{f:.4f}", checks=()))

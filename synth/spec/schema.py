@@ -197,7 +197,9 @@ class UncertaintySet(StrictModel):
     """A sampled set of plants around a model: Monte-Carlo verification, optionally part of synthesis.
 
     ``perturb``: ``gain`` (DC gain times a factor uniform in 1 +/- ``amount``), ``pole_radius``
-    (every pole's radius times such a factor, DC gain kept), ``rounding`` (every published
+    (every pole's radius times such a factor, DC gain kept), ``time_constant`` (every pole's
+    continuous-time time constant times such a factor, complex pairs by their natural frequency,
+    DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every published
     coefficient uniform within half a unit of its ``digits``-th significant digit: the set of
     models the printed numbers cannot tell apart), ``interval`` (members of the plant's
     coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
@@ -211,21 +213,21 @@ class UncertaintySet(StrictModel):
     """
 
     name: str | None = Field(default=None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=80)
-    perturb: Literal["gain", "pole_radius", "rounding", "interval"]
+    perturb: Literal["gain", "pole_radius", "time_constant", "rounding", "interval"]
     amount: Percent | None = None
     digits: int | None = Field(default=None, ge=1, le=12)
     of: str | None = None
     samples: int = Field(default=200, ge=1, le=100_000)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     design_samples: int = Field(default=0, ge=0, le=50)
-    design_corners: bool = Field(default=False, description="gain and pole_radius: the two extreme members "
+    design_corners: bool = Field(default=False, description="gain, pole_radius, time_constant: the two extreme members "
                                  "(factor 1 - amount and 1 + amount) join synthesis too")
     confidence: Percent = 95.0
     min_pass_fraction: Percent | None = None
 
     @model_validator(mode="after")
     def _parameters(self):
-        if self.perturb in ("gain", "pole_radius"):
+        if self.perturb in ("gain", "pole_radius", "time_constant"):
             if self.amount is None or not 0 < self.amount < 100:
                 raise ValueError(f"perturb: {self.perturb} needs amount between 0 and 100 %")
         elif self.amount is not None:
@@ -234,8 +236,9 @@ class UncertaintySet(StrictModel):
             raise ValueError("perturb: rounding needs digits (significant digits of the published coefficients)")
         if self.perturb != "rounding" and self.digits is not None:
             raise ValueError(f"perturb: {self.perturb} takes no digits")
-        if self.design_corners and self.perturb not in ("gain", "pole_radius"):
-            raise ValueError("design_corners applies to perturb: gain or pole_radius (a set with two extremes)")
+        if self.design_corners and self.perturb not in ("gain", "pole_radius", "time_constant"):
+            raise ValueError("design_corners applies to perturb: gain, pole_radius or time_constant (a set with two "
+                             "extremes)")
         if not 0 < self.confidence < 100:
             raise ValueError("confidence must be between 0 and 100 %")
         if self.min_pass_fraction is not None and not 0 < self.min_pass_fraction <= 100:
@@ -246,7 +249,7 @@ class UncertaintySet(StrictModel):
     def label(self) -> str:
         if self.name:
             return self.name
-        if self.perturb in ("gain", "pole_radius"):
+        if self.perturb in ("gain", "pole_radius", "time_constant"):
             what = f"{self.perturb}+-{self.amount:g}pct"
         elif self.perturb == "rounding":
             what = f"rounding-{self.digits}digits"

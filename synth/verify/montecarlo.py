@@ -3,7 +3,12 @@
 Each member is verified with the same exact checks as the nominal design
 (:func:`synth.verify.verifier.verify`). The report gives the fraction of members that meet
 every requirement, a one-sided Clopper-Pearson lower confidence bound on the true fraction,
-the sample count, the seed and the worst member (smallest relative slack).
+the sample count, the seed, the worst member (smallest relative slack) and why members fail:
+per requirement, how many members fail it, the worst value and that member. A member on which
+a reference level cannot be held at all (its DC gain times the voltage limits does not reach
+it: :func:`synth.problem.unreachable_levels`) fails by physics, not by the controller: such
+members are counted apart and named, while the pass fraction and ``min_pass_fraction`` still
+count every member.
 
 Members are verified in chunks on an executor (serial, a local process pool or a Dask
 cluster, :mod:`synth.executor`). A chunk carries the problem, the controller as its
@@ -18,9 +23,11 @@ import numpy as np
 
 from ..families import controller_entry, design_from_entry
 from ..families.base import Design
-from ..problem import DesignProblem
+from ..problem import DesignProblem, unreachable_levels
+from ..requirements import BY_NAME
 
-__all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncertainty_report", "verify_uncertainty"]
+__all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncertainty_report", "verify_uncertainty",
+           "failure_breakdown"]
 
 CHUNK = 100  # members per task: large enough to amortise shipping the problem, small enough to spread
 
@@ -33,16 +40,24 @@ def clopper_pearson_lower(k: int, n: int, confidence: float = 0.95) -> float:
     return float(beta.ppf(1 - confidence, k, n - k + 1))
 
 
-def member_summary(plant, ver) -> dict:
-    """Verdict, DC gain, worst relative slack and first failures of one member's verification."""
+def _unreachable(problem, plant) -> list:
+    return sorted({float(v) for _, v, *_ in unreachable_levels(problem, plant)}) if problem is not None else []
+
+
+def member_summary(plant, ver, problem=None) -> dict:
+    """Verdict, DC gain, worst relative slack, every failure and the unreachable levels of one member."""
     from ..plant.uncertainty import member_dc_gain
     reqs = [r for s in ver.scenarios for r in s.requirements] + list(ver.frequency_requirements)
     worst = min(((r.slack / abs(r.limit)) if r.limit else (0.0 if r.passed else -math.inf))
                 if math.isfinite(r.slack) else -math.inf for r in reqs)
+    fails = ver.failures()
     return {"member": plant.name, "passed": bool(ver.passed), "dc_gain": member_dc_gain(plant),
             "num": [float(v) for v in plant.num], "den": [float(v) for v in plant.den],
             "worst_relative_slack": float(worst),
-            "failures": [f"{s}: {r.name} {r.value:.4g} (limit {r.limit:g})" for s, r in ver.failures()[:5]]}
+            "failures": [f"{s}: {r.name} {r.value:.4g} (limit {r.limit:g})" for s, r in fails[:5]],
+            "failed": [{"where": s.split("@")[0], "requirement": r.name, "step": r.step, "value": float(r.value),
+                        "limit": float(r.limit), "unit": r.unit, "kind": r.kind} for s, r in fails],
+            "unreachable_levels": _unreachable(problem, plant)}
 
 
 def _batch_summaries(problem, design, plants) -> list:
@@ -66,11 +81,17 @@ def _batch_summaries(problem, design, plants) -> list:
             good = vals[k] < 1.0 if c.name == "closed_loop_stable" else bool(slack[k] >= 0)
             ok.append(bool(good))
         worst = float(min(slack[k] for k in cols))
+        bad = [(k, res.columns[k]) for k, g in zip(cols, ok) if not g]
         fails = [f"{c.scenario or 'loop'}{'' if c.step is None else f' step {c.step}'}: {c.name} {vals[k]:.4g} "
-                 f"(limit {c.limit:g})" for k, c, g in ((k, res.columns[k], g) for k, g in zip(cols, ok)) if not g]
+                 f"(limit {c.limit:g})" for k, c in bad]
+        unit = lambda c: p.output_unit if BY_NAME[c.name].unit == "output" else BY_NAME[c.name].unit  # noqa: E731
         out.append({"member": p.name, "passed": all(ok), "dc_gain": member_dc_gain(p),
                     "num": [float(v) for v in p.num], "den": [float(v) for v in p.den],
-                    "worst_relative_slack": worst, "failures": fails[:5]})
+                    "worst_relative_slack": worst, "failures": fails[:5],
+                    "failed": [{"where": c.scenario or "loop", "requirement": c.name, "step": c.step,
+                                "value": float(vals[k]), "limit": float(c.limit), "unit": unit(c), "kind": c.kind}
+                               for k, c in bad],
+                    "unreachable_levels": _unreachable(problem, p)})
     return out
 
 
@@ -81,7 +102,7 @@ def _verify_chunk(task) -> list:
     design = design_from_entry(cert_part["controller"], problem, cert_part.get("method", ""))
     if design.runner is None:
         return _batch_summaries(problem, design, plants)
-    return [member_summary(p, verify(problem.with_plant(p), design)) for p in plants]
+    return [member_summary(p, verify(problem.with_plant(p), design), problem) for p in plants]
 
 
 def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
@@ -95,6 +116,36 @@ def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
     for chunk in mapper(_verify_chunk, tasks):
         out.extend(chunk)
     return out
+
+
+def failure_breakdown(members: list) -> dict:
+    """Why members fail: members that cannot reach a reference level apart (named), then per requirement over the
+    other failing members: how many fail it (in any scenario), the worst value, its member and scenario."""
+    unreachable = [m for m in members if m.get("unreachable_levels")]
+    rest = [m for m in members if not m["passed"] and not m.get("unreachable_levels")]
+    rows: dict = {}
+    for m in rest:
+        for f in m.get("failed", []):
+            key = f["requirement"]
+            row = rows.setdefault(key, {"requirement": f["requirement"], "where": f["where"], "members": 0,
+                                        "worst_value": None, "limit": f["limit"], "unit": f["unit"],
+                                        "kind": f["kind"], "worst_member": None, "_seen": set()})
+            if m["member"] not in row["_seen"]:
+                row["_seen"].add(m["member"])
+                row["members"] += 1
+            v = f["value"]
+            worse = row["worst_value"] is None or (v > row["worst_value"] if f["kind"] == "max" else
+                                                    v < row["worst_value"]) or (isinstance(v, float) and math.isnan(v))
+            if worse:
+                row["worst_value"], row["worst_member"], row["where"] = v, m["member"], f["where"]
+    table = sorted(rows.values(), key=lambda r: (-r["members"], r["requirement"]))
+    for r in table:
+        del r["_seen"]
+    return {"failing_members": sum(not m["passed"] for m in members),
+            "unreachable": {"members": len(unreachable), "names": [m["member"] for m in unreachable],
+                            "why": "a reference level is beyond the member's DC gain times the voltage limits: no "
+                                   "controller holds it (counted in the pass fraction all the same)"},
+            "by_requirement": table}
 
 
 def uncertainty_report(label: str, of: str, config, members: list) -> dict:
@@ -113,7 +164,7 @@ def uncertainty_report(label: str, of: str, config, members: list) -> dict:
            "confidence": conf, "fraction_lower_bound": lb,
            "bound": "one-sided Clopper-Pearson lower bound on the probability that a member meets every requirement",
            "dc_gain_range": [float(fin.min()), float(fin.max())] if fin.size else None,
-           "worst_member": worst, "members": members}
+           "worst_member": worst, "breakdown": failure_breakdown(members), "members": members}
     if config.min_pass_fraction is not None:
         need = config.min_pass_fraction / 100.0
         rep["requirement"] = {"name": "pass_fraction_lower_bound", "limit": need, "value": lb, "passed": bool(lb >= need),

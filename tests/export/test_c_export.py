@@ -12,6 +12,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -211,19 +212,14 @@ def _refused(capsys, argv, out: Path, needle: str) -> str:
     return err
 
 
-def test_mpc_has_no_c_form_and_nothing_is_written(tmp_path, capsys):
-    out = tmp_path / "out"
-    _refused(capsys, ["export", "specs/ipmc3-position-mpc.yaml", "--out", str(out)], out,
-             "no C form for mpc controllers yet")
-    assert not out.exists()
-
-
 def test_one_spec_that_cannot_be_exported_stops_them_all(tmp_path, capsys):
     out = tmp_path / "out"
     (out / STEM[PID]).mkdir(parents=True)
     (out / STEM[PID] / "marker").write_text("an earlier export")
-    err = _refused(capsys, ["export", PID, "specs/ipmc3-position-mpc.yaml", "--out", str(out)], out, "nothing was written")
-    assert "ipmc3-position-mpc" in err
+    # the PID has a float form, ipmc2's LQR has none: neither is written
+    err = _refused(capsys, ["export", PID, "specs/ipmc2-position-lqr.yaml", "--float", "--out", str(out)], out,
+                   "nothing was written")
+    assert "ipmc2-position-lqr" in err and "no float form" in err
     assert sorted(p.name for p in out.iterdir()) == [STEM[PID]]
     assert [p.name for p in (out / STEM[PID]).iterdir()] == ["marker"]
 
@@ -272,3 +268,230 @@ def test_float_is_refused_where_rounding_breaks_the_law(tmp_path, capsys):
                    "no float form")
     assert "export it in double" in err
     assert not out.exists()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# MPC: OSQP's embedded code of the verified law and synth's wrapper around it
+# ----------------------------------------------------------------------------------------------------------
+MPC, MPC_1MM = "specs/ipmc3-position-mpc.yaml", "specs/ipmc3-position-mpc-1mm.yaml"
+MS, MS_1MM = "ipmc3_position_mpc", "ipmc3_position_mpc_1mm"
+
+
+@pytest.fixture(scope="module")
+def mpc_exported(tmp_path_factory):
+    """The ipmc3 MPC exported with --replay (double), and its scenarios re-simulated by verify --out."""
+    base = tmp_path_factory.mktemp("mpc-export")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        mp.delenv("SYNTH_PLANTS", raising=False)
+        argv = ["export", MPC, "--lang", "c", "--out", str(base / "double"), "--replay"]
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            assert main(argv) == 0, f"synth {' '.join(argv)}"
+        assert main(["verify", MPC, "--out", str(base / "csv")]) == 0
+    lines = [x for x in printed.getvalue().splitlines() if x.startswith("  replay ")]
+    assert len(lines) == 5 and all(re.search(r"max \|du\| \S+ V over \d+ steps; step [\d.]+ ns median", x)
+                                   for x in lines), printed.getvalue()
+    return {"dir": base / "double" / MS, "csv": sorted((base / "csv" / Path(MPC).stem).glob("*.csv")),
+            "printed": printed.getvalue(), "lock": json.loads((ROOT / "controllers" / f"{Path(MPC).stem}.json").read_text())}
+
+
+def test_mpc_export_replays_the_verified_run(mpc_exported, tmp_path):
+    d, csvs, lock = mpc_exported["dir"], mpc_exported["csv"], mpc_exported["lock"]
+    assert len(csvs) == 5
+    subprocess.run(["make", "-s", "-C", str(d)], check=True)  # the library: synth's wrapper and OSQP's code
+    assert (d / f"lib{MS}.a").is_file()
+    rep = replay(d, csvs)
+    assert rep["family"] == "mpc" and rep["scalar"] == "double" and rep["passed"]
+    metrics = {s["name"]: s["metrics"] for s in lock["verification"]["scenarios"]}
+    for s, p in zip(rep["scenarios"], csvs):
+        m = metrics[s["name"]]
+        assert s["rows"] == len(p.read_text().splitlines()) - 1 == s["closed_form"]["rows"] + s["qp"]["rows"]
+        assert s["closed_form"]["max_abs_du_V"] <= 1e-9, s  # the same affine map: rounding only
+        assert s["outside"] == 0 and s["qp"]["max_ratio"] <= 1.0
+        # the C law solves a QP on the samples the verified run did, in as many iterations, and never falls back
+        assert (s["qp"]["rows"], s["qp"]["fallback_rows"], s["qp"]["iterations_max"]) == \
+            (m["qp_solves"], m["qp_failures"], m["qp_iterations_max"])
+        assert 0 < s["step_ns"]["median"] <= s["step_ns"]["p99"] <= s["step_ns"]["max"]
+    qp = [s for s in rep["scenarios"] if s["qp"]["rows"]]
+    assert len(qp) == 2 and sum(s["qp"]["rows"] for s in qp) == 147
+    # OSQP's embedded code is the verified solver's arithmetic: far inside the bound derived from its tolerances
+    assert max(s["qp"]["max_abs_du_V"] for s in qp) <= 1e-9 < min(s["qp"]["tolerance_max_V"] for s in qp) <= 1e-2
+    # every sample written out: the QP rows are the lock's count, each with its tolerance
+    out = tmp_path / "samples.csv"
+    subprocess.run([str(d / "replay"), "-n", "1", "-o", str(out), str(csvs[2])], check=True, capture_output=True)
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,u_c,u,qp,iterations,status,fallback,tolerance" and len(rows) == 5002
+    cells = [r.split(",") for r in rows[1:]]
+    assert sum(int(c[3]) for c in cells) == metrics[csvs[2].stem]["qp_solves"]
+    assert all(float(c[7]) == 1e-9 for c in cells if c[3] == "0")
+    assert all(float(c[7]) > 1e-9 and int(c[5]) == 1 and int(c[4]) % 25 == 0 for c in cells if c[3] == "1")
+
+
+def test_mpc_files_api_and_provenance(mpc_exported):
+    d, lock = mpc_exported["dir"], mpc_exported["lock"]
+    h = (d / f"{MS}.h").read_text()
+    proto = [line.split("/*")[0].rstrip() for line in h.splitlines() if "(" in line and line.rstrip().endswith("*/")
+             and MS + "_" in line and not line.startswith(" *")]
+    assert proto == [f"void   {MS}_init({MS}_state *s);",
+                     f"void   {MS}_init_bumpless({MS}_state *s, double r, double y, double u);",
+                     f"double {MS}_step({MS}_state *s, double r, double y);"]
+    for needle in (lock["spec"], lock["spec_sha256"], "verdict     pass", "family      mpc: horizon 50", "r, y in mm",
+                   "NOT reentrant", f"one {MS} per", "duals included", "4000 iterations at most", "eps_abs 1e-06",
+                   "no adaptive rho, no polishing", "147 QP solves over the scenarios, at most 50 iterations, 0 fallbacks",
+                   f"{MS}_osqp_*", "Apache-2.0"):
+        assert needle in h, needle
+    mk = (d / "Makefile").read_text()
+    assert f"CFLAGS  = {CFLAGS}" in mk and "OSQP_CFLAGS = -std=c99 " in mk and "-Werror" not in mk.split("OSQP_CFLAGS")[1].splitlines()[0]
+    assert re.search(rf"^lib{MS}\.a: {MS}\.o \$\(OSQP_O\)$", mk, re.M) and re.search(r"^replay: ", mk, re.M)
+    osqp = d / "osqp"
+    assert (osqp / f"{MS}_qp_workspace.c").is_file() and (osqp / "src" / "osqp_api.c").is_file()
+    assert not (osqp / "emosqp.c").exists() and not (osqp / "Makefile").exists()  # OSQP's sample and build: not used
+    cfg = (osqp / "osqp_configure.h").read_text()
+    assert "#define OSQP_EMBEDDED_MODE 1" in cfg and f'#include "{MS}_osqp_names.h"' in cfg and "OSQP_USE_FLOAT" not in cfg
+    names = (osqp / f"{MS}_osqp_names.h").read_text()
+    assert f"#define osqp_solve {MS}_osqp_osqp_solve" in names and f"#define update_info {MS}_osqp_update_info" in names
+    assert not any("autogenerated by OSQP on" in p.read_text() for p in osqp.rglob("*") if p.suffix in (".c", ".h"))
+    src = (d / f"{MS}.c").read_text()
+    assert "malloc" not in src and "osqp_update_data_vec(&SOLVER, q, OSQP_NULL, OSQP_NULL)" in src
+    man = json.loads((d / "export.json").read_text())
+    assert man["family"] == "mpc" and man["osqp"]["embedded_mode"] == 1 and man["osqp"]["settings"]["polishing"] is False
+    assert man["verified"]["step-plus-0.6mm"] == {"qp_solves": 136, "qp_iterations_max": 50, "qp_failures": 0}
+
+
+_LINK_MAIN = r"""
+#include <stdio.h>
+#include "@A@.h"
+#include "@B@.h"
+/* ./both MODE: 0 both controllers interleaved, 1 only A, 2 only B; then A's bumpless take-over */
+int main(int argc, char **argv)
+{
+    @A@_state a;
+    @B@_state b;
+    int k, mode = argc > 1 ? argv[1][0] - '0' : 0;
+    @A@_init(&a);
+    @B@_init(&b);
+    for (k = 0; k < 400; k++) {
+        double y = 0.0015 * k, ua = 0.0, ub = 0.0;
+        if (mode != 2) ua = @A@_step(&a, k >= 10 ? 0.6 : 0.0, y);
+        if (mode != 1) ub = @B@_step(&b, k >= 10 ? 1.0 : 0.0, y);
+        printf("%d %.17g %.17g %d %d\n", k, ua, ub, mode != 2 ? a.qp_iterations : 0, mode != 1 ? b.qp_iterations : 0);
+    }
+    if (mode == 0) {
+        @A@_init_bumpless(&a, 0.2, 0.2, 1.2);
+        for (k = 0; k < 50; k++) printf("bumpless %.17g %d\n", @A@_step(&a, 0.2, 0.2), a.qp);
+        @A@_init_bumpless(&a, 0.2, 0.2, 4.0);
+        printf("beyond %.17g\n", @A@_step(&a, 0.2, 0.2));
+    }
+    return 0;
+}
+"""
+
+
+def test_two_mpc_exports_link_into_one_binary(tmp_path):
+    out = tmp_path / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["export", MPC, MPC_1MM, "--lang", "c", "--out", str(out)]) == 0
+    for S in (MS, MS_1MM):
+        subprocess.run(["make", "-s", "-C", str(out / S)], check=True)
+        if shutil.which("nm"):  # every name the library defines is under its prefix: nothing to collide
+            nm = subprocess.run(["nm", "-g", "--defined-only", str(out / S / f"lib{S}.a")], capture_output=True,
+                                text=True, check=True).stdout
+            defined = [ln.split()[2] for ln in nm.splitlines() if len(ln.split()) == 3]
+            assert defined and all(n.startswith(S + "_") for n in defined), [n for n in defined if not n.startswith(S)]
+    (tmp_path / "both.c").write_text(_LINK_MAIN.replace("@A@", MS).replace("@B@", MS_1MM))
+    libs = [str(out / S / f"lib{S}.a") for S in (MS, MS_1MM)]
+    whole = ["-Wl,--whole-archive", *libs, "-Wl,--no-whole-archive"] if sys.platform.startswith("linux") else libs
+    subprocess.run(["cc", *CFLAGS.split(), f"-I{out / MS}", f"-I{out / MS_1MM}", str(tmp_path / "both.c"), *whole,
+                    "-lm", "-o", str(tmp_path / "both")], check=True)
+    run = {m: subprocess.run([str(tmp_path / "both"), m], capture_output=True, text=True, check=True).stdout.splitlines()
+           for m in "012"}
+    rows = [ln.split() for ln in run["0"] if ln[0].isdigit()]
+    a_only = [ln.split() for ln in run["1"]]
+    b_only = [ln.split() for ln in run["2"]]
+    # each controller has its own workspace: interleaved, each gives what it gives alone, to the bit
+    assert [(r[1], r[3]) for r in rows] == [(r[1], r[3]) for r in a_only]
+    assert [(r[2], r[4]) for r in rows] == [(r[2], r[4]) for r in b_only]
+    assert sum(int(r[3]) > 0 for r in rows) > 10 and sum(int(r[4]) > 0 for r in rows) > 10  # both solved QPs
+    # bumpless: at rest with r == y the output stays at u; a u beyond the limits is applied at the limit
+    bl = [float(ln.split()[1]) for ln in run["0"] if ln.startswith("bumpless")]
+    assert len(bl) == 50 and max(abs(v - 1.2) for v in bl) <= 1e-9
+    assert all(ln.split()[2] == "0" for ln in run["0"] if ln.startswith("bumpless"))  # the closed form throughout
+    assert float(next(ln for ln in run["0"] if ln.startswith("beyond")).split()[1]) == 3.0
+
+
+def test_mpc_replay_fails_when_the_c_law_is_not_the_certified_one(mpc_exported, tmp_path):
+    d = tmp_path / "mpc"
+    shutil.copytree(mpc_exported["dir"], d)
+    src = d / f"{MS}.c"
+    text = src.read_text()
+    m = re.search(r"static const double KU\[\d+\]\[\d+\] = \{\n    \{(-?[\d.e+-]+),", text)
+    first = m.group(1)
+    src.write_text(text.replace("{" + first + ",", "{" + repr(float(first) * (1 + 1e-6)) + ",", 1))
+    subprocess.run(["make", "-s", "-C", str(d), "clean"], check=True)
+    rep = replay(d, mpc_exported["csv"][2:3])  # a closed-form scenario: the gain moved by 1e-6 relative shows
+    assert not rep["passed"] and rep["closed_form_max_abs_du_V"] > 1e-9
+
+
+def _mpc_locks(tmp_path: Path, change) -> Path:
+    d = tmp_path / "controllers"
+    d.mkdir()
+    cert = json.loads((ROOT / "controllers" / "ipmc3-position-mpc.json").read_text())
+    change(cert)
+    (d / "ipmc3-position-mpc.json").write_text(json.dumps(cert, indent=2))
+    return d
+
+
+@pytest.mark.parametrize("edit,needle", [
+    ("rho", "no longer holds"),         # a weight of the law 10 x: re-simulated, the numbers move
+    ("old_law", "recompile with --relock"),  # a lock of the law before the embedded one
+    ("fail", "verdict is fail"),
+])
+def test_bad_mpc_locks_are_refused(tmp_path, capsys, edit, needle):
+    def change(c):
+        if edit == "rho":
+            c["controller"]["rho"] *= 10.0
+        elif edit == "old_law":
+            c["controller"]["law"]["solver"].update(polishing=True, adaptive_rho=True)
+            del c["controller"]["law"]["embedded"]
+        else:
+            c["verdict"], c["passed"] = "fail", False
+    out = tmp_path / "out"
+    _refused(capsys, ["export", MPC, "--out", str(out), "--controllers", str(_mpc_locks(tmp_path, change))], out, needle)
+    assert not out.exists()
+
+
+def test_mpc_float_is_written_only_within_its_bound(tmp_path, capsys, monkeypatch):
+    import synth.export.c as xc
+    # the check builds the float law and replays it; here its answer is given, to test what export does with it
+    calls = []
+
+    def no(src, scalar="float"):
+        calls.append(src.stem)
+        return {"passed": False, "max_abs_du_V": 2.6, "scenario": "step-plus-0.6mm", "per_scenario": {},
+                "counts_agree": False, "why": "step-plus-0.6mm: 198 QP solves, 82 fallbacks in float; the lock: 278, 0"}
+    monkeypatch.setattr(xc, "mpc_float_check", no)
+    out = tmp_path / "out"
+    err = _refused(capsys, ["export", MPC, "--float", "--out", str(out)], out, "no float form for this mpc")
+    assert "82 fallbacks in float" in err and "export it in double" in err and calls == [MS]
+    assert not out.exists()
+
+
+def test_mpc_float_build_replays_within_its_bound(tmp_path):
+    """ipmc3's MPC in float (OSQP_USE_FLOAT): built and replayed at export, 1e-5 V from the verified run."""
+    out = tmp_path / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            assert main(["export", MPC, "--lang", "c", "--float", "--out", str(out)]) == 0
+        src = prepare(MPC)
+    assert "float" in printed.getvalue()
+    assert "#define OSQP_USE_FLOAT" in (out / MS / "osqp" / "osqp_configure.h").read_text()
+    h = (out / MS / f"{MS}.h").read_text()
+    assert f"float  {MS}_step({MS}_state *s, float r, float y);" in h and "OSQP built with OSQP_USE_FLOAT" in h
+    from synth.export.c import replay_exported
+    rep = replay_exported(src, out / MS, repetitions=1)
+    assert rep["scalar"] == "float" and rep["passed"], rep
+    assert 1e-9 < rep["closed_form_max_abs_du_V"] <= 1e-4 and rep["qp_max_abs_du_V"] <= 1e-4
+    assert all(s["counts_agree"] for s in rep["scenarios"])

@@ -75,20 +75,18 @@ KKT point).  Self-test of the active set against CLARABEL: the active-set point'
 must be rounding, and the two u_0 must agree within the bound their objective values prove
 (:meth:`MPCLaw.distance_bound`); CLARABEL's termination tolerances (on cvxpy's conic form) prove no
 bound on u_0, so exceeding the estimate of its accuracy is a note, not a failure.  Tolerance per
-sample, derived with the certificates' settings (OSQP ``eps_abs = eps_rel = 1e-6``, ``polishing``
-on, ``adaptive_rho_interval`` 25, unscaled termination):
+sample, derived with the certificates' settings (OSQP's embedded law, ``law.embedded.form`` 'osqp-embedded-1':
+``eps_abs = eps_rel = 1e-6``, no polishing, a fixed rho (no adaptive rho), unscaled termination):
 
 * rounding of the unconstrained affine map: ``1e-12 + 100 cond(Ht) eps max(sum |K_i| |arg_i|, 1)``;
 * the CSV's rounding propagated through observer and law: ``2 * 0.5e-16 (|h_y|_1 max|y| +
   (|h_u|_1 + 1) max|u|)`` (~1e-15 V with 17 digits);
 * where a bound is (nearly) active, OSQP's termination bound (:meth:`MPCLaw.osqp_tolerance`):
   ``2 (eps_p + ||row_0(P_FF^-1)||_1 (eps_d + ||P_F:||_inf eps_p))``, eps_p/eps_d OSQP's primal/dual
-  criteria.  Polishing does not tighten it: OSQP (1.x, polish.c) keeps a polished solution when
-  both residuals are reduced (or one is reduced and ADMM's other one is already below 1e-10), so the
-  returned point still meets the termination criteria up to that 1e-10 corner; and the certificate
-  does not say at which samples polishing succeeded.  Where it did, the agreement is ~1e-12 V or
-  better (the current certificates: at most ~4e-12 V at every sample, QP samples included).  A fixed
-  ``adaptive_rho_interval`` makes OSQP's iterates independent of timing.
+  criteria.  Without polishing the returned point is ADMM's iterate, accurate to about the termination
+  tolerances; a plan entry within ``law.embedded.snap_V`` (eps_abs + eps_rel max|u limit|, inside eps_p) of a
+  limit is put on it, so a saturated voltage is on the limit (the current certificates: up to ~5e-6 V against
+  the exact QP at QP samples, at most 0.25 of this bound; ~4e-12 V where the unconstrained minimiser applies).  A fixed rho makes OSQP's iterates independent of timing.
 
 The closed loop with the checker's exact QP is compared with the certificate's metrics at
 tolerances derived from the measured trajectory difference to synth's CSV (twice max |dy|, |du|;
@@ -763,7 +761,7 @@ def uncertainty_label(u: dict) -> str:
     if u.get("name"):
         return u["name"]
     kind = u["perturb"]
-    if kind in ("gain", "pole_radius"):
+    if kind in ("gain", "pole_radius", "time_constant"):
         what = f"{kind}+-{quantity(u['amount'], '%'):g}pct"
     elif kind == "rounding":
         what = f"rounding-{int(u['digits'])}digits"
@@ -3469,11 +3467,13 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     num, den = normalise_tf(num, den)
     bn, bd = np.asarray(base.num, float), np.asarray(base.den, float)
     fac = float(m.group("f")) if m.group("f") else None
-    if kind in ("gain", "pole_radius"):
+    if kind in ("gain", "pole_radius", "time_constant"):
         amt = quantity(u["amount"], "%") / 100.0 if u.get("amount") is not None else number(u.get("amount_pct")) / 100
+    if kind == "time_constant":
+        return _time_constant_problem(base, num, den, fac, amt, corner, name)
     if corner is not None:
         if kind not in ("gain", "pole_radius"):
-            return f"design corners are defined for gain and pole_radius sets, not {kind!r}"
+            return f"design corners are defined for gain, pole_radius and time_constant sets, not {kind!r}"
         f_c = 1.0 - amt if corner == "lo" else 1.0 + amt
         if fac is None or f"{f_c:.4f}" != m.group("f"):
             sign = "-" if corner == "lo" else "+"
@@ -3528,6 +3528,50 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     return None
 
 
+def _time_constant_problem(base: PlantModel, num, den, fac, amt: float, corner, name) -> str | None:
+    """A member of a time-constant set (README: every pole's continuous-time time constant times one factor f).
+
+    Each base pole p = exp(s Ts) that has a continuous-time counterpart (not at z = 1, not at 0, not on the
+    negative real axis) must be at exp(s Ts / f) in the member, the others where they are, with one f for
+    all, within 1 +/- amount (exactly 1 -/+ amount for a design corner), rounding to the name's factor;
+    the DC gain is the base's. The factor is recovered here from the slowest moved pole.
+    """
+    bp = np.roots(np.asarray(base.den, float))
+    mp = np.roots(np.asarray(den, float))
+    if len(bp) != len(mp):
+        return "pole count differs from the base plant's"
+    moves = [(abs(p - 1) > 1e-6) and abs(p) > 1e-12 and not (abs(p.imag) <= 1e-12 and p.real < 0) for p in bp]
+    movable = [p for p, mv in zip(bp, moves) if mv]
+    if not movable:
+        return "the base has no pole with a time constant to scale"
+    # scaling every s by 1/f keeps their order: the slowest moved pole stays the slowest (same half-plane sign)
+    kept = [p for p, mv in zip(bp, moves) if not mv]
+    ref = max(movable, key=lambda p: (abs(p), p.imag >= 0))
+    others = [q for q in mp if all(abs(q - k) > 1e-9 * max(1.0, abs(k)) for k in kept)]
+    if not others:
+        return "no member pole moved"
+    cand = max(others, key=lambda q: (abs(q), (q.imag >= 0) == (ref.imag >= 0)))
+    f = float(np.real(np.log(ref) / np.log(cand)))
+    if corner is not None:
+        want = 1.0 - amt if corner == "lo" else 1.0 + amt
+        if abs(f - want) > 1e-6:
+            return f"name {name!r}: the {corner} corner's factor is {want:.4f}, the poles say {f!r}"
+    elif abs(f - 1.0) > amt * (1 + 1e-9):
+        return f"factor {f!r} outside 1 +/- {amt:g}"
+    if fac is None or abs(f - fac) > 0.5e-4 * (1 + 1e-6) + 1e-9:
+        return f"factor {f!r} does not round to the name's x{fac}"
+    left = list(mp)
+    for p, mv in zip(bp, moves):
+        want = np.exp(np.log(p) / f) if mv else p
+        j = int(np.argmin([abs(q - want) for q in left]))
+        if abs(left[j] - want) > 1e-6 * max(1.0, abs(want)):
+            return f"pole {p!r} should move to {want!r} (factor {f!r}); nearest member pole {left[j]!r}"
+        left.pop(j)
+    if not math.isclose(dc_gain(num, den), base.dc_gain, rel_tol=1e-9):
+        return f"DC gain {dc_gain(num, den)!r} differs from the base's {base.dc_gain!r}"
+    return None
+
+
 def _check_design_samples(cx: _Ctx, rows: list, unc: list, spec: SpecData, models: list | None = None) -> None:
     """Design samples: the plant rows with ``role: design_sample`` (their own num/den).
 
@@ -3545,7 +3589,7 @@ def _check_design_samples(cx: _Ctx, rows: list, unc: list, spec: SpecData, model
         return bool(su.get("design_corners", False))
     want = sum(int(u.get("design_samples") or 0) + (2 if corners_of(u) else 0) for u in unc)
     for su in spec.uncertainty:
-        if su.get("design_corners") and su.get("perturb") not in ("gain", "pole_radius"):
+        if su.get("design_corners") and su.get("perturb") not in ("gain", "pole_radius", "time_constant"):
             cx.problem("spec", f"uncertainty set {uncertainty_label(su)}: design_corners is defined for gain and "
                                f"pole_radius sets only, not {su.get('perturb')!r}")
     if not ds and not want:
@@ -3652,6 +3696,8 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
                                   m["den"], False, i)
             if why:
                 cx.problem(f"{where} {m.get('member')}", f"member of {u.get('name')}: {why}")
+        if u.get("breakdown") is not None:
+            _check_breakdown(cx, where, u["breakdown"], mem, spec)
         if mem:
             worst = min(mem, key=lambda m: (bool(m.get("passed")), number(m.get("worst_relative_slack"))))
             wm = u.get("worst_member") or {}
@@ -3667,6 +3713,52 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
                                    .get("scenarios", []) for r in s_.get("requirements") or [])
                 _reverify_member(cx, where, wm, spec, nominal, ctrl, c, with_voltage)
     return all_ok
+
+
+def _check_breakdown(cx: _Ctx, where: str, b: dict, mem: list, spec: SpecData) -> None:
+    """The failure breakdown of a set, re-derived from the members.
+
+    A member is unreachable when one of the spec's reference levels lies outside [K u_min, K u_max] for its
+    DC gain K (computed here from its num/den); the others' failures are counted per requirement from
+    their ``failed`` entries (each member once per requirement), with the worst value (largest for a
+    maximum, smallest for a minimum) and its member. The first listed ``failures`` strings of each member
+    must name its first ``failed`` entries.
+    """
+    levels = [value for sc in spec.scenarios for _, value, _ in sc.events]
+    unreachable = []
+    for m in mem:
+        K = dc_gain(*normalise_tf(m["num"], m["den"]))
+        if math.isfinite(K):
+            lo, hi = sorted((K * spec.u_min, K * spec.u_max))
+            if any(not (lo - 1e-12 <= v <= hi + 1e-12) for v in levels):
+                unreachable.append(m.get("member"))
+        for i, (txt, f) in enumerate(zip(m.get("failures") or [], m.get("failed") or [])):
+            if not txt.startswith(str(f.get("where"))) or f": {f.get('requirement')} " not in txt:
+                cx.fail(f"{where} {m.get('member')}", f"failed[{i}] vs failures[{i}]", txt,
+                        f"{f.get('where')}: {f.get('requirement')}")
+    ub = b.get("unreachable") or {}
+    cx.equal(where, "breakdown.unreachable.names", sorted(unreachable), sorted(ub.get("names") or []))
+    cx.equal(where, "breakdown.unreachable.members", len(unreachable), ub.get("members"))
+    cx.equal(where, "breakdown.failing_members", sum(1 for m in mem if not m.get("passed")), b.get("failing_members"))
+    rows = {}
+    for m in mem:
+        if m.get("passed") or m.get("member") in unreachable:
+            continue
+        seen = set()
+        for f in m.get("failed") or []:
+            r = rows.setdefault(f["requirement"], {"members": 0, "worst": None, "who": None, "kind": f["kind"]})
+            if f["requirement"] not in seen:
+                seen.add(f["requirement"])
+                r["members"] += 1
+            v = number(f["value"])
+            if r["worst"] is None or (v > r["worst"] if f["kind"] == "max" else v < r["worst"]):
+                r["worst"], r["who"] = v, m.get("member")
+    got = {r.get("requirement"): r for r in b.get("by_requirement") or []}
+    cx.equal(where, "breakdown requirements", sorted(rows), sorted(got))
+    for name, r in rows.items():
+        g = got.get(name) or {}
+        cx.equal(where, f"breakdown {name} members", r["members"], g.get("members"))
+        cx.close(where, f"breakdown {name} worst_value", r["worst"], number(g.get("worst_value")), rtol=0, atol=0)
 
 
 MEMBER_FAILURES_LISTED = 5
@@ -3859,12 +3951,24 @@ def _mpc_setup(cx: _Ctx, c: dict, spec: SpecData, nominal: PlantModel, ctrl: Con
     sol = law.solver
     if sol.get("name") != "osqp":
         cx.problem(where, f"law.solver.name is {sol.get('name')!r}, the contract says osqp")
-    if sol.get("polishing") is not True:
-        cx.problem(where, f"law.solver.polishing is {sol.get('polishing')!r}: the certificates run OSQP with polishing")
-    ari = sol.get("adaptive_rho_interval")
-    if sol.get("adaptive_rho", True) and not (isinstance(ari, int) and not isinstance(ari, bool) and ari > 0):
-        cx.problem(where, f"law.solver.adaptive_rho_interval is {ari!r}: not a fixed interval (0 = by solve time, "
-                          "which makes OSQP's iterates machine dependent)")
+    # the contract: the law is OSQP's embedded code (codegen, embedded mode 1), which has neither polishing
+    # nor adaptive rho; the tolerances below are derived from the termination criteria alone
+    form = (law_d.get("embedded") or {}).get("form") if isinstance(law_d.get("embedded"), dict) else None
+    if form != "osqp-embedded-1":
+        cx.problem(where, f"law.embedded.form is {form!r}: the contract is OSQP's embedded law 'osqp-embedded-1'")
+    if sol.get("polishing") is not False:
+        cx.problem(where, f"law.solver.polishing is {sol.get('polishing')!r}: OSQP's embedded law has no polishing")
+    if sol.get("adaptive_rho") is not False:
+        cx.problem(where, f"law.solver.adaptive_rho is {sol.get('adaptive_rho')!r}: OSQP's embedded law has a fixed "
+                          "rho (an adaptive one by solve time would make the iterates machine dependent)")
+    snap = (law_d.get("embedded") or {}).get("snap_V") if isinstance(law_d.get("embedded"), dict) else None
+    eps_p0 = float(sol.get("eps_abs", 0.0)) + float(sol.get("eps_rel", 0.0)) * max(abs(law.umin), abs(law.umax))
+    if not (isinstance(snap, (int, float)) and 0.0 <= snap <= eps_p0 * (1 + 1e-9)):
+        cx.problem(where, f"law.embedded.snap_V is {snap!r}: the tolerances here allow a QP plan entry to be put on a "
+                          f"limit from at most OSQP's primal tolerance {eps_p0:.3g} V away")
+    if sol.get("scaled_termination") is not False:
+        cx.problem(where, f"law.solver.scaled_termination is {sol.get('scaled_termination')!r}: the tolerances here "
+                          "assume OSQP's termination test on the unscaled residuals")
     for k in ("eps_abs", "eps_rel"):
         if not isinstance(sol.get(k), (int, float)) or not 0 < float(sol[k]) <= 1e-2:
             cx.problem(where, f"law.solver.{k} = {sol.get(k)!r} is no usable termination tolerance")

@@ -157,6 +157,19 @@ def test_changed_mpc_rho_consistently(tmp_path):
     assert base["controller"]["rho"] != cert["controller"]["rho"]
 
 
+def test_mpc_law_that_is_not_the_embedded_one(tmp_path):
+    """The law of a lock written before the embedded law (polishing, adaptive rho, no embedded form) is rejected."""
+    cert = _mpc_with_law()
+    law = cert["controller"]["law"]
+    del law["embedded"]
+    law["solver"].update(polishing=True, adaptive_rho=True, adaptive_rho_interval=25)
+    cert["controller"]["osqp_settings"] = dict(law["solver"])
+    msg = _fails(_write(tmp_path, MPC, cert))
+    for needle in ("law.embedded.form is None", "law.solver.polishing is True", "law.solver.adaptive_rho is True",
+                   "law.embedded.snap_V is None"):
+        assert needle in msg, msg
+
+
 # ------------------------------------------------------------------------------------------------
 # requirements and fields of the new certificates
 # ------------------------------------------------------------------------------------------------
@@ -541,3 +554,89 @@ def test_member_failing_crossover_marked_passed(tmp_path):
     assert f"{m['member']}] member passed (it fails loop requirements)" in msg, msg
     assert "worst_relative_slack (at most the smallest loop relative slack)" in msg, msg
     assert "passed_members" in msg, msg
+
+
+_FRESH_SETS = """
+import json, sys
+from synth.certificate import design_from_certificate
+from synth.jsonio import dumps, to_plain
+from synth.spec.load import load_problem
+from synth.verify.montecarlo import verify_uncertainty
+cert = json.load(open(sys.argv[1]))
+problem = load_problem(cert["spec"])
+cert["verification"]["uncertainty"] = to_plain(verify_uncertainty(problem, design_from_certificate(cert, problem)))
+open(sys.argv[2], "w").write(dumps(cert))
+"""
+
+
+@pytest.fixture(scope="module")
+def with_breakdown(tmp_path_factory):
+    """ipmc1-position-pid's lock with its uncertainty sets as synth writes them today (with the failure
+    breakdown), made by synth in a subprocess: this module imports nothing of synth."""
+    import subprocess
+    import sys
+    out = tmp_path_factory.mktemp("breakdown") / f"{PID}.json"
+    subprocess.run([sys.executable, "-c", _FRESH_SETS, str(ROOT / "controllers" / f"{PID}.json"), str(out)],
+                   cwd=ROOT, check=True, timeout=300)
+    return json.loads(out.read_text())
+
+
+def test_the_failure_breakdown_is_re_derived(tmp_path, with_breakdown):
+    cert = copy.deepcopy(with_breakdown)
+    assert any(u.get("breakdown", {}).get("by_requirement") for u in cert["verification"]["uncertainty"])
+    check_certificate(_write(tmp_path, PID, cert))
+    u = next(u for u in cert["verification"]["uncertainty"] if u["breakdown"]["by_requirement"])
+    row = u["breakdown"]["by_requirement"][0]
+    row["members"] += 1
+    msg = _fails(_write(tmp_path, PID, cert))
+    assert f"breakdown {row['requirement']} members" in msg, msg
+    cert = copy.deepcopy(with_breakdown)
+    u = next(u for u in cert["verification"]["uncertainty"] if u["breakdown"]["by_requirement"])
+    u["breakdown"]["unreachable"]["names"].append(u["members"][0]["member"])
+    msg = _fails(_write(tmp_path, PID, cert))
+    assert "breakdown.unreachable.names" in msg, msg
+
+
+_TIME_CONSTANT_SET = """
+import json, sys
+from synth.certificate import design_from_certificate
+from synth.jsonio import dumps, to_plain
+from synth.plant.uncertainty import perturbed_plants
+from synth.spec.load import load_problem
+from synth.spec.schema import UncertaintySet
+from synth.verify.montecarlo import uncertainty_report, verify_members
+cert = json.load(open(sys.argv[1]))
+problem = load_problem(sys.argv[3])
+cfg = UncertaintySet(perturb="time_constant", amount="20 %", samples=12, seed=4)
+rows = verify_members(problem, cert, perturbed_plants(problem.plant, "time_constant", 12, 4, amount=0.2))
+cert["verification"]["uncertainty"] = [to_plain(uncertainty_report(cfg.label, problem.plant.name, cfg, rows))]
+cert["spec"] = sys.argv[4]
+open(sys.argv[2], "w").write(dumps(cert))
+"""
+
+
+def test_time_constant_members_are_checked_against_the_definition(tmp_path):
+    """A spec of ipmc3-position-pid with a time-constant set (12 members), its report made by synth in a
+    subprocess: the checker rebuilds every member's poles; a member whose poles were moved by another factor
+    than its name says, or only some of them, is found."""
+    import subprocess
+    import sys
+    spec = tmp_path / "tc.yaml"
+    spec.write_text((ROOT / "specs" / "ipmc3-position-pid.yaml").read_text()
+                    + "uncertainty:\n  - {perturb: time_constant, amount: 20 %, samples: 12, seed: 4}\n")
+    out = tmp_path / "c.json"
+    cert_in = ROOT / "controllers" / "ipmc3-position-pid.json"
+    subprocess.run([sys.executable, "-c", _TIME_CONSTANT_SET, str(cert_in), str(out), str(spec), str(spec)],
+                   cwd=ROOT, check=True, timeout=300)
+    cert = json.loads(out.read_text())
+    import hashlib
+    cert["spec_sha256"] = hashlib.sha256(spec.read_bytes()).hexdigest()
+    good = _write(tmp_path, "tc", cert)
+    rep = check_certificate(good, spec_path=spec)
+    assert rep is not None
+    bad = copy.deepcopy(cert)
+    m = bad["verification"]["uncertainty"][0]["members"][3]
+    new = "x1.1999" if not m["member"].endswith("x1.1999") else "x0.8001"
+    m["member"] = re.sub(r"x\d\.\d{4}$", new, m["member"])
+    msg = _fails(_write(tmp_path, "tc", bad), spec_path=spec)
+    assert "does not round to the name's" in msg, msg

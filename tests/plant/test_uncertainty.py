@@ -44,3 +44,31 @@ def test_interval_members_are_discretised_draws_of_the_boxes():
     ms = perturbed_plants(box, "interval", 8, seed=2)
     assert len(ms) == 8 and all(m.Ts == box.Ts for m in ms)
     assert len({round(m.dc_gain, 9) for m in ms}) == 8
+
+
+def test_time_constant_members_scale_every_time_constant_and_keep_the_dc_gain():
+    import numpy as np
+    from synth.plant.library import load_plant
+    from synth.plant.uncertainty import corner_plants, perturbed_plants
+    for name in ("ipmc1-position", "ipmc2-force"):
+        p = load_plant(name)
+        Ts = p.Ts
+        base = np.asarray(p.poles(), complex)
+        for m in perturbed_plants(p, "time_constant", 5, seed=3, amount=0.2) + corner_plants(p, "time_constant", 0.2):
+            moved = np.asarray(m.poles(), complex)
+            # the factor from the slowest pole (the name prints it to 4 decimals), then every other pole must agree
+            slow, slow_m = max(base.real), max(moved.real)
+            f = float(np.log(slow) / np.log(slow_m))
+            assert f == pytest.approx(float(m.name.rsplit("x", 1)[1]), abs=5.1e-5) and 0.8 - 1e-9 <= f <= 1.2 + 1e-9
+            assert m.dc_gain == pytest.approx(p.dc_gain, rel=1e-9)
+            for z in base:
+                if abs(z.imag) < 1e-12 and z.real < 0:
+                    continue  # no continuous-time counterpart: kept where it is
+                s = np.log(z) / Ts
+                want = np.exp(s * Ts / f)
+                assert np.min(np.abs(moved - want)) < 1e-6 * max(1.0, abs(want)), (name, z, f)
+                if abs(s.imag) > 1e-9:  # a complex pair: damping ratio kept, natural frequency / f
+                    zeta = -s.real / abs(s)
+                    sm = np.log(moved[np.argmin(np.abs(moved - want))]) / Ts
+                    assert -sm.real / abs(sm) == pytest.approx(zeta, rel=1e-6)
+                    assert abs(sm) == pytest.approx(abs(s) / f, rel=1e-6)

@@ -33,3 +33,34 @@ def test_member_summaries_match_direct_verification():
     k = sum(r["passed"] for r in rows)
     assert rep["passed_members"] == k and rep["fraction"] == k / 6
     assert rep["requirement"]["passed"] is False  # 6 samples can never show 99 % at 95 % confidence
+
+
+def test_the_breakdown_says_why_members_fail_and_counts_physics_apart():
+    """ipmc2-position-pid under gain +/-20 %: a lower gain cannot hold the 0.8 mm step at 3 V at all (counted apart,
+    named), a higher one costs phase margin and undershoot; the batch path agrees with the exact verifier."""
+    from synth.robust import robustness_report
+    rep = robustness_report("specs/ipmc2-position-pid.yaml", "controllers", "gain", 0.2, 40, 7)
+    b = rep["breakdown"]
+    members = {m["member"]: m for m in rep["members"]}
+    problem = load_problem("specs/ipmc2-position-pid.yaml")
+    top = max(abs(ev.value) for sc in problem.scenarios for ev in sc.events)
+    unreachable = {n for n, m in members.items() if m["dc_gain"] * problem.u_max < top - 1e-12}
+    assert unreachable and set(b["unreachable"]["names"]) == unreachable and b["unreachable"]["members"] == len(unreachable)
+    assert b["failing_members"] == rep["samples"] - rep["passed_members"]
+    assert rep["passed_members"] == sum(m["passed"] for m in members.values())  # every member still counts
+    rest = [m for n, m in members.items() if not m["passed"] and n not in unreachable]
+    assert rest
+    for row in b["by_requirement"]:
+        failing = [m for m in rest if any(f["requirement"] == row["requirement"] for f in m["failed"])]
+        assert row["members"] == len(failing) and row["worst_member"] in {m["member"] for m in failing}
+        vals = [f["value"] for m in failing for f in m["failed"] if f["requirement"] == row["requirement"]]
+        assert row["worst_value"] == (max(vals) if row["kind"] == "max" else min(vals))
+    assert {f["requirement"] for m in rest for f in m["failed"]} == {r["requirement"] for r in b["by_requirement"]}
+    # the batch summaries (linear controllers) name the same failures as the exact verifier, member by member
+    cert = json.load(open("controllers/ipmc2-position-pid.json"))
+    design = design_from_certificate(cert, problem)
+    plants = perturbed_plants(problem.plant, "gain", 40, seed=7, amount=0.2)
+    for p in plants[:8]:
+        v = verify(problem.with_plant(p), design)
+        assert {(s.split("@")[0], r.name) for s, r in v.failures()} == \
+            {(f["where"], f["requirement"]) for f in members[p.name]["failed"]}
