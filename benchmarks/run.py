@@ -226,6 +226,9 @@ def main(reps: int = 5, quick: bool = False) -> None:
     lines += ["## C export: step times (C vs Python, us per sample)", "", bench_export.run(), ""]
     lines += limits_section()
     lines += batch_section(results["batch"])
+    import bench_scaling
+    results["scaling"] = {}
+    lines += bench_scaling.run(rows_out=results["scaling"]).splitlines() + [""]
     lines += [f"Benchmark run took {time.time() - t0:.0f} s."]
     out = ROOT / "build" / "bench"
     out.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,9 @@ The verified law is the one OSQP's generated code runs (:mod:`synth.families.mpc
 
 * ``osqp/``: OSQP's code generator's output for a freshly set-up solver of that law
   (:mod:`synth.export.osqp_code`: embedded mode 1, workspace ``<stem>_qp_*``, every OSQP name as
-  ``<stem>_osqp_*``), built with ``-std=c99`` (OSQP's own warnings allowed);
+  ``<stem>_osqp_*``), built with ``-std=c99`` (OSQP's own warnings allowed). Its settings are the lock's
+  ``law.solver``, the ADMM step rho included: the design's, chosen at design time and certified
+  (``law.embedded.rho``; :func:`mpc_law` refuses a rebuilt law whose settings differ from the lock's);
 * ``<stem>.h``, ``<stem>.c``: the sample of the verified law -- observer (current form), the closed
   form U = KU z, and only when it violates a bound the QP: q = -H U (l, u only with a slew limit),
   warm start from the shifted plan, ``osqp_solve``, the fallback (the shifted previous plan) when
@@ -35,6 +37,7 @@ up to 3 V off, and are refused).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,6 +109,13 @@ def mpc_law(cert: dict, problem, where: str) -> MPCLaw:
     if not c.solver.has_capability("OSQP_CAPABILITY_CODEGEN"):
         import osqp
         raise InputError(f"{where}: the installed OSQP ({osqp.__version__}) has no code generator: no C form for an mpc")
+    certified = law.get("solver") if isinstance(law.get("solver"), dict) else {}
+    for key in ("rho", "max_iter", "eps_abs", "eps_rel", "alpha", "sigma", "check_termination"):
+        have, want = c.settings.get(key), certified.get(key)
+        if not (isinstance(want, (int, float)) and isinstance(have, (int, float))
+                and math.isclose(float(have), float(want), rel_tol=1e-9, abs_tol=0.0)):
+            raise InputError(f"{where}: the rebuilt MPC law runs OSQP with {key} {have!r}, the lock certifies "
+                             f"{want!r}: recompile with --relock")
     lin = design.controller
     bl = tuple(np.asarray(bumpless_state(lin, w, u), float) for w, u in
                ((np.array([1.0, 0.0]), 0.0), (np.array([0.0, 1.0]), 0.0), (np.array([0.0, 0.0]), 1.0)))
@@ -132,6 +142,24 @@ def _array(name: str, a: np.ndarray, real: str) -> str:
         return f"static const {real} {name}[{a.size}] = {{{body}}};"
     rows = ",\n    ".join("{" + ", ".join(_lit(v, real) for v in row) + "}" for row in a)
     return f"static const {real} {name}[{a.shape[0]}][{a.shape[1]}] = {{\n    {rows}\n}};"
+
+
+def _rho_line(entry: dict) -> str:
+    """How the lock's rho was chosen, for the header (``law.embedded.rho.chosen``), on comment-safe lines."""
+    rec = ((entry.get("law") or {}).get("embedded") or {}).get("rho") or {}
+    text = str(rec.get("chosen", "as certified")).replace("*/", "* /")
+    grid = rec.get("grid")
+    if grid:
+        text += " (grid " + ", ".join(f"{g:g}" for g in grid) + "; law.embedded.rho of the lock)"
+    words, lines, cur = text.split(), [], ""
+    for w in words:
+        if cur and len(cur) + 1 + len(w) > 92:
+            lines.append(cur)
+            cur = w
+        else:
+            cur = f"{cur} {w}" if cur else w
+    lines.append(cur)
+    return "\n *             ".join(lines)
 
 
 def _header(src, real: str) -> str:
@@ -173,9 +201,10 @@ def _header(src, real: str) -> str:
         " *         otherwise the fallback U = the shifted previous plan",
         " *     u     = clip(U[0]);  xa' = Aa xf + Ba u;  u_prev = u",
         f" * OSQP        {st['max_iter']} iterations at most, eps_abs {st['eps_abs']:g}, eps_rel {st['eps_rel']:g}, fixed rho "
-        f"{st['rho']:g}, sigma {st['sigma']:g}, alpha {st['alpha']:g},",
+        f"{st['rho']!r}, sigma {st['sigma']:g}, alpha {st['alpha']:g},",
         f" *             termination checked every {st['check_termination']} iterations (unscaled residuals), "
         "no adaptive rho, no polishing",
+        f" * rho         {_rho_line(entry)}",
         f" * verified    {solves} QP solves over the scenarios, at most {max(iters) if iters else 0} iterations, "
         f"{fails} fallbacks",
         " *",

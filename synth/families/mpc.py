@@ -22,13 +22,25 @@ QP's solution (the QP is convex), and OSQP is called only otherwise. A failed so
 The verified law is the one OSQP's generated C code runs (``osqp.OSQP.codegen``, embedded mode 1,
 "vectors": P and A fixed, q, l, u updated), so that what is verified is what ``synth export --lang c``
 puts on the rig (:data:`EMBEDDED_SETTINGS`, :data:`EMBEDDED_FORM`): a fixed ADMM step rho (no adaptive
-rho: embedded mode 1 has none), no solution polishing (embedded code has none), a fixed iteration limit
-and fixed tolerances, termination checked every ``check_termination`` iterations on the unscaled
+rho: embedded mode 1 has none) chosen per design (below), no solution polishing (embedded code has none), a
+fixed iteration limit and fixed tolerances, termination checked every ``check_termination`` iterations on the unscaled
 residuals; q is updated at every QP sample, l and u only with a slew limit (where they move with the
 previous voltage); warm start sets x to the shifted previous plan (``osqp_warm_start(x, NULL)``: z = A x,
 the duals y as the last solve left them); :meth:`MPCController.reset` sets x = z = y = 0 (a run starts
 from the same solver state whatever ran before). Iteration counts are deterministic (they are in the
 lock); times are not (build-only ``timing``).
+
+**The ADMM step rho is part of the law, chosen at design time** (:func:`choose_osqp_rho`): a fixed rho that
+suits one plant's QPs can take a hundred times the iterations on another's (an integrating motor's QPs
+needed up to 30 000 iterations at 0.1), so for each finalist (horizon, weights, observer) the design's
+scenarios run with the QP in the loop at every rho of :data:`OSQP_RHO_GRID`, and the rho whose worst QP
+took the fewest iterations is the law's (ties: fewer iterations in all, then the grid's order). The runs
+are made with an iteration limit (100, then 4 times more until some rho's run completes, and never above
+the best worst case so far) and stop at the first QP that reaches it unsolved: a bad rho costs a few QPs,
+not a scenario of QPs at the law's limit, and it cannot win. Iterations only, never times: the choice is
+deterministic. With no QP sample at all (closed form
+everywhere) rho stays :data:`OSQP_RHO_DEFAULT`. The choice, the grid and every rho's figures are in the
+certificate's ``law.embedded.rho``; :func:`rebuild` and the C export use the certified rho.
 
 Horizon and weights are chosen by a search whose every candidate is verified exactly.
 Frequency-domain margins are those of the MPC's unconstrained law (a linear controller,
@@ -55,14 +67,14 @@ from ..strict import StrictModel
 from .base import Design, EngineOptions, Tightening, engine_report, run_engine
 
 __all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
-           "embedded_law_problems", "qp_error_bound"]
+           "OSQP_RHO_DEFAULT", "OSQP_RHO_GRID", "choose_osqp_rho", "embedded_law_problems", "qp_error_bound"]
 
 # The QP law that is verified is the one OSQP's embedded C code (codegen, embedded mode 1) runs.
 EMBEDDED_FORM = "osqp-embedded-1"
-# every OSQP setting that shapes the iterates, as the generated code runs them (max_iter: the spec's osqp_max_iter)
+# every OSQP setting that shapes the iterates, as the generated code runs them (max_iter: the spec's osqp_max_iter;
+# rho: the design's, chosen from OSQP_RHO_GRID by choose_osqp_rho)
 EMBEDDED_SETTINGS = {
-    "rho": 0.1,                  # ADMM step, fixed (OSQP's default value; adaptive rho is off, as embedded mode 1 has it)
-    "adaptive_rho": False,
+    "adaptive_rho": False,       # the ADMM step rho is fixed, as embedded mode 1 has it (no adaptive rho)
     "polishing": False,          # embedded code has no polishing
     "sigma": 1e-6, "alpha": 1.6, "scaling": 10, "rho_is_vec": True,
     "eps_abs": 1e-6, "eps_rel": 1e-6, "eps_prim_inf": 1e-4, "eps_dual_inf": 1e-4,
@@ -70,6 +82,9 @@ EMBEDDED_SETTINGS = {
     "scaled_termination": False, "check_dualgap": True,
     "warm_starting": True,
 }
+OSQP_RHO_DEFAULT = 0.1           # OSQP's default rho: the law's where no QP is ever solved (closed form everywhere)
+# the rhos a design's law is chosen from: 1e-4 .. 10, log spaced (1-3 per decade), in this order for the ties
+OSQP_RHO_GRID = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0)
 
 
 class MPCWeights(StrictModel):
@@ -129,7 +144,8 @@ class StepStats:
 class MPCController:
     """The MPC law at one set of weights, with its own state (observer, previous plan)."""
 
-    def __init__(self, A, B, C, Ts, umin, umax, N, q, rho, sigma, slew, wd, v, max_iter, disturbance="output"):
+    def __init__(self, A, B, C, Ts, umin, umax, N, q, rho, sigma, slew, wd, v, max_iter, disturbance="output",
+                 osqp_rho: float = OSQP_RHO_DEFAULT):
         n = A.shape[0]
         self.disturbance = disturbance
         self.n, self.N, self.Ts = n, N, Ts
@@ -163,7 +179,12 @@ class MPCController:
         self.solver = osqp.OSQP()
         # the embedded law (module docstring): nothing depends on the machine's speed (no adaptive rho, whose
         # default interval times the setup; the time limit is OSQP's 1e10 s, and embedded code has no timer)
-        self.settings = {**EMBEDDED_SETTINGS, "max_iter": int(max_iter), "verbose": False}
+        osqp_rho = float(osqp_rho)
+        if not (math.isfinite(osqp_rho) and osqp_rho > 0):
+            raise ValueError(f"OSQP's rho must be a positive number, not {osqp_rho!r}")
+        self.settings = {**EMBEDDED_SETTINGS, "rho": osqp_rho, "max_iter": int(max_iter), "verbose": False}
+        self.max_iter = int(max_iter)  # the law's iteration limit (a probe of choose_osqp_rho may run below it)
+        self.rho_choice = None  # how the law's rho was chosen (choose_osqp_rho's record; law.embedded.rho)
         self._setup_args = (sp.triu(sp.csc_matrix(H), format="csc"), np.zeros(N), self.Acon, self._lower(0.0),
                             self._upper(0.0))
         self.solver.setup(*self._setup_args, **self.settings)
@@ -312,10 +333,28 @@ class MPCController:
                     "snap_V": self.snap,
                     "reset": "x = z = y = 0 (osqp_warm_start with zeros), observer and plan zero",
                     "iteration_limit": int(self.settings["max_iter"]),
+                    "rho": self.rho_record(),
                     "worst_case": "the most ADMM iterations a QP took in verification is each scenario's "
                                   "metrics.qp_iterations_max (deterministic); the step times measured are the "
                                   "build certificate's timing (machine dependent, never in the lock)"},
                 "solver": {"name": "osqp", **settings}}
+
+    def rho_record(self) -> dict:
+        """``law.embedded.rho``: the law's ADMM step and how it was chosen (:func:`choose_osqp_rho`)."""
+        rho = float(self.settings["rho"])
+        if self.rho_choice is not None:
+            return {"value": rho, **{k: v for k, v in self.rho_choice.items() if k != "value"}}
+        return {"value": rho, "chosen": "given: not chosen from the grid (a law built directly, not by the engine)"}
+
+    def use_osqp_rho(self, rho: float, max_iter: int | None = None):
+        """Set OSQP up afresh with ADMM step ``rho`` (and iteration limit ``max_iter``, default the law's): the
+        probe of :func:`choose_osqp_rho`. The iterates depend on nothing else, so a run is the run of the law
+        built with that rho (up to the iteration limit)."""
+        self.settings = {**self.settings, "rho": float(rho),
+                         "max_iter": int(self.max_iter if max_iter is None else max_iter)}
+        self.solver = osqp.OSQP()
+        self.solver.setup(*self._setup_args, **self.settings)
+        self.reset()
 
     def fresh_solver(self) -> "osqp.OSQP":
         """A new OSQP set up exactly as this law's (same P, q = 0, A, l, u, settings), before any solve: the
@@ -333,7 +372,8 @@ class MPCController:
         umax = max(abs(self.umin), abs(self.umax))
         eps_abs, eps_rel = float(self.settings["eps_abs"]), float(self.settings["eps_rel"])
         eps_p = (eps_abs + eps_rel * umax) / (1.0 - eps_rel)
-        return {"eps_abs": eps_abs, "eps_rel": eps_rel, "u_abs_max": umax, "eps_p": eps_p, "snap": self.snap,
+        return {"eps_abs": eps_abs, "eps_rel": eps_rel, "rho": float(self.settings["rho"]), "u_abs_max": umax,
+                "eps_p": eps_p, "snap": self.snap,
                 "P_norm_inf": float(np.max(np.sum(np.abs(P), axis=1))), "lambda_min": float(ev[0]),
                 "lambda_max": float(ev[-1]), "c0": float(math.sqrt(Pinv_diag[0])),
                 "c_max": float(math.sqrt(np.max(Pinv_diag))), "N": int(self.N), "derived": self.slew is None}
@@ -370,9 +410,16 @@ def qp_error_bound(k: dict, q_inf: float, entry: str = "u") -> float:
     with (x within eps_p of the box, |z| <= Umax = max |u limit|, ||y|| <= ||P x|| + ||q|| + eps_d)
     ``eps_p <= (eps_abs + eps_rel Umax) / (1 - eps_rel)`` and
     ``eps_d <= (eps_abs + eps_rel (||P||_inf (Umax + eps_p) + ||q||_inf)) / (1 - eps_rel)``.
+    The law's ADMM step ``rho`` (``k["rho"]``, the design's: :func:`choose_osqp_rho`) enters only through
+    y in the normal cone at z: ADMM sets y = rho (v - Pi(v)) with z = Pi(v), the projection of v on the box, which
+    is in the cone for every rho > 0 -- the bound holds at any positive rho (rho decides how many iterations
+    it takes to meet the criteria, not what meeting them proves) and is infinite for any other.
     ``entry`` "u" (j = 0, the applied voltage) or "plan" (the largest over j). Infinite when not derived.
     """
     if not k.get("derived"):
+        return math.inf
+    rho = k.get("rho")
+    if not (isinstance(rho, (int, float)) and math.isfinite(rho) and rho > 0):
         return math.inf
     c = k["c0"] if entry == "u" else k["c_max"]
     eps_p = k["eps_p"]
@@ -386,7 +433,9 @@ def embedded_law_problems(law: dict | None, max_iter: int) -> list[str]:
 
     The law must name :data:`EMBEDDED_FORM` and state every setting of :data:`EMBEDDED_SETTINGS` and the
     iteration limit ``max_iter`` (the spec's ``osqp_max_iter``); numbers are compared to 1e-9 relative (a lock
-    moved by a few units in the last place still holds), flags and counts exactly.
+    moved by a few units in the last place still holds), flags and counts exactly. The ADMM step ``solver.rho``
+    is the design's (:func:`choose_osqp_rho`): any positive number, stated again as ``embedded.rho.value`` with
+    how it was chosen (a law written before rho was chosen per design has no ``embedded.rho``).
     """
     if not isinstance(law, dict):
         return ["it holds no QP law (controller.law)"]
@@ -413,6 +462,17 @@ def embedded_law_problems(law: dict | None, max_iter: int) -> list[str]:
                 float(have), v, rel_tol=1e-9, abs_tol=0.0)
         if not same:
             out.append(f"solver.{k} is {have!r}, the embedded law's is {v!r}")
+    rho = sol.get("rho")
+    if not (isinstance(rho, (int, float)) and not isinstance(rho, bool) and math.isfinite(rho) and rho > 0):
+        out.append(f"solver.rho is {rho!r}: the embedded law's ADMM step is a positive number")
+    rec = (law.get("embedded") or {}).get("rho") if isinstance(law.get("embedded"), dict) else None
+    val = rec.get("value") if isinstance(rec, dict) else None
+    if not isinstance(rec, dict):
+        out.append("law.embedded.rho is missing: the law states its ADMM step rho and how it was chosen (a law "
+                   "written when rho was 0.1 for every design)")
+    elif not (isinstance(val, (int, float)) and not isinstance(val, bool) and isinstance(rho, (int, float))
+              and math.isclose(float(val), float(rho), rel_tol=1e-9, abs_tol=0.0)):
+        out.append(f"law.embedded.rho.value is {val!r}, solver.rho {rho!r}: the law's rho is stated twice alike")
     return out
 
 
@@ -560,14 +620,16 @@ def _plant(problem: DesignProblem):
 
 
 def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: float, sigma: float,
-               wd: float | None = None) -> Design:
+               wd: float | None = None, osqp_rho: float = OSQP_RHO_DEFAULT, rho_choice: dict | None = None) -> Design:
     """The MPC at horizon N, weights (q, rho, sigma) and disturbance noise ``wd`` (default: the spec's) as a Design
-    whose ``runner`` is the QP law."""
+    whose ``runner`` is the QP law, OSQP at ADMM step ``osqp_rho`` (``rho_choice``: how it was chosen, the record
+    of :func:`choose_osqp_rho`, in ``law.embedded.rho``)."""
     G = _plant(problem)
     wd = fixed_disturbance_noise(cfg) if wd is None else float(wd)
     dist = disturbance_model(cfg, G.A)
     ctrl = MPCController(G.A, G.B, G.C, problem.Ts, problem.u_min, problem.u_max, N, q, rho, sigma, cfg.slew_max,
-                         wd, cfg.measurement_noise, cfg.osqp_max_iter, dist)
+                         wd, cfg.measurement_noise, cfg.osqp_max_iter, dist, osqp_rho=osqp_rho)
+    ctrl.rho_choice = None if rho_choice is None else dict(rho_choice)
     lin = ctrl.linear_equivalent()
     import control as ct  # minreal of the feedback path for the certificate's num/den
     sys_y = ct.ss(lin.A, lin.B[:, 1:2], lin.C.reshape(1, -1), lin.D[1], problem.Ts)
@@ -581,10 +643,168 @@ def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: fl
                   np.asarray(tf_y.den[0][0], float), {}, "search", runner=ctrl)
 
 
+def certified_osqp_rho(entry: dict) -> tuple[float, dict | None]:
+    """The ADMM step rho of a certificate's controller entry (``law.solver.rho``) and the record of its choice
+    (``law.embedded.rho``); OSQP's default where the entry holds no law."""
+    law = entry.get("law") if isinstance(entry.get("law"), dict) else {}
+    sol = law.get("solver") if isinstance(law.get("solver"), dict) else {}
+    emb = law.get("embedded") if isinstance(law.get("embedded"), dict) else {}
+    rec = emb.get("rho") if isinstance(emb.get("rho"), dict) else None
+    rho = sol.get("rho", (rec or {}).get("value", OSQP_RHO_DEFAULT))
+    return float(rho), rec
+
+
 def rebuild(problem: DesignProblem, entry: dict) -> Design:
-    """The MPC a certificate's controller entry describes (horizon, weights; the settings of the spec)."""
+    """The MPC a certificate's controller entry describes (horizon, weights, the certified OSQP rho; the other
+    settings of the spec)."""
+    orho, rec = certified_osqp_rho(entry)
     return mpc_design(problem, problem.controller, int(entry["horizon"]), float(entry["q"]), float(entry["rho"]),
-                      float(entry["sigma"]), float(entry["disturbance_noise"]))
+                      float(entry["sigma"]), float(entry["disturbance_noise"]), osqp_rho=orho, rho_choice=rec)
+
+
+class _ProbeStop(Exception):
+    """A probe run of :func:`choose_osqp_rho` stopped: one of its QPs needed more iterations than the limit."""
+
+
+class _StopAbove:
+    """OSQP under a probe with an iteration limit below the law's: a QP that reaches it unsolved needs more
+    iterations than the limit (the iterates do not depend on the limit), so the run stops (:class:`_ProbeStop`)."""
+
+    def __init__(self, solver, limit: int):
+        self._s, self.limit = solver, int(limit)
+
+    def update(self, **kw):
+        return self._s.update(**kw)
+
+    def warm_start(self, **kw):
+        return self._s.warm_start(**kw)
+
+    def solve(self, **kw):
+        res = self._s.solve(**kw)
+        if res.info.status_val != 1 and int(res.info.iter) >= self.limit:
+            raise _ProbeStop
+        return res
+
+
+RHO_CHOICE_RULE = ("at design time, for this horizon, these weights and this observer: the design's scenarios (on "
+                   "every plant of the problem) run with the QP in the loop at each rho of the grid; the law's rho is "
+                   "the one whose worst QP took the fewest ADMM iterations (ties: the fewest iterations in all, then "
+                   "the grid's order). Runs are made in passes with an iteration limit (probe_limits: 100, then 4 "
+                   "times more, up to the law's iteration limit; and never above the best worst case so far): a run "
+                   "stops as soon as one of its QPs needs more iterations than the limit, so that rho's worst case "
+                   "is only known to exceed it (qp_iterations_max_above) and, above the chosen rho's, it cannot win. "
+                   "A scenario that solves no QP in its first run solves none at any rho (the run is the closed form "
+                   "throughout, which OSQP never touches) and is not run again. With no QP sample at all the law "
+                   "keeps OSQP's default. Iterations only, never times: deterministic")
+RHO_PROBE_FIRST_LIMIT = 100   # iterations: the first pass's limit (then 4 times more per pass)
+
+
+def choose_osqp_rho(problem: DesignProblem, design: Design, grid=OSQP_RHO_GRID,
+                    default: float = OSQP_RHO_DEFAULT) -> tuple[float, dict]:
+    """The ADMM step rho of ``design``'s law: the rho of ``grid`` whose worst QP over the design's scenarios takes
+    the fewest iterations (ties: fewer in all, then the grid's order); ``default`` when no QP is ever solved.
+
+    Every figure comes from a closed-loop run of the scenarios as the verifier runs them
+    (as :func:`synth.verify.verifier.simulate_scenario` runs them; every plant of a multi-plant problem) with OSQP set up at
+    that rho. The runs are made in passes over the grid with an iteration limit: :data:`RHO_PROBE_FIRST_LIMIT`,
+    then 4 times more per pass until some rho's run completes (or the limit is the law's), and within a pass
+    never above the best worst case found so far. A run stops as soon as one of its QPs reaches the limit
+    unsolved: OSQP's iterates do not depend on the limit (a multiple of the termination check's interval, or
+    the law's own), so that QP needs more iterations than the limit, and that rho's worst case exceeds it.
+    A rho that stopped above the chosen rho's worst case cannot win; a complete run's figures are the
+    law's at that rho, exactly. In the first run a scenario that solves no QP is the closed form throughout
+    at every rho (OSQP is never touched) and is not run again. ``design``'s runner is left set up at the last
+    rho tried: build the law afresh with the chosen rho.
+
+    Returns
+    -------
+    (rho, record)
+        ``record`` is ``law.embedded.rho`` without its value: the rule, the grid, the pass limits and per rho
+        (in the grid's order) ``qp_iterations_max``, ``qp_iterations_total``, ``qp_solves``, ``qp_failures``
+        of its complete run, or ``qp_iterations_max_above`` (the largest limit it was stopped at).
+    """
+    from ..sim.runner import simulate_runner  # the run the verifier makes (verify.simulate_scenario), from below it
+    ctrl: MPCController = design.runner
+
+    def simulate_scenario(pp, _design, sc):
+        return simulate_runner(pp.plant_ss(), ctrl, sc.t, sc.r, u_limits=(pp.u_min, pp.u_max),
+                               disturbance=sc.disturbance, noise=sc.noise)
+    law_limit = int(ctrl.max_iter)
+    every = int(ctrl.settings["check_termination"])
+    parts = [problem.with_plant(p) for p in problem.members] if problem.multi_plant else [problem]
+    runs = [(pp, sc, f"{sc.name}@{pp.plant.name}" if problem.multi_plant else sc.name)
+            for pp in parts for sc in pp.scenarios]
+    grid = tuple(float(r) for r in grid)
+    default = float(default)
+    order = list(grid) if default in grid else [default, *grid]
+    pos = {r: (grid.index(r) if r in grid else -1) for r in order}
+    complete: dict = {}   # rho -> figures of its complete run
+    above: dict = {}      # rho -> the largest limit a run at that rho was stopped at
+    best = None           # (worst, total, grid position) of the best complete run so far
+    qp_runs = None        # the runs that solve a QP (known after the first run)
+    limits = []
+    limit = min(RHO_PROBE_FIRST_LIMIT, law_limit)
+    while True:
+        limits.append(int(limit))
+        for rho in order:
+            if rho in complete:
+                continue
+            lim = limit if best is None else min(limit, best[0])
+            if lim < law_limit:
+                lim = max(every, lim - lim % every) if every > 0 else lim
+            if above.get(rho, -1) >= lim:
+                continue
+            ctrl.use_osqp_rho(rho, lim)
+            if lim < law_limit:
+                ctrl.solver = _StopAbove(ctrl.solver, lim)
+            worst = total = solves = fails = 0
+            stopped = False
+            first = qp_runs is None
+            found = []
+            for run in (runs if first else qp_runs):
+                try:
+                    simulate_scenario(run[0], design, run[1])
+                except _ProbeStop:
+                    stopped = True
+                    found.append(run)
+                    if first:
+                        continue  # the first run classifies every scenario (QP or closed form throughout)
+                    break
+                st = ctrl.stats
+                if st.osqp_calls:
+                    found.append(run)
+                worst = max(worst, st.osqp_iters_max)
+                total += sum(it for _, it, _ in st.qp_log)
+                solves += st.osqp_calls
+                fails += st.failures
+            if first:
+                qp_runs = found
+                if not qp_runs:
+                    rec = {"chosen": f"no QP sample in the design's scenarios (the closed form everywhere): OSQP's "
+                                     f"default {default:g}", "rule": RHO_CHOICE_RULE, "grid": list(grid),
+                           "candidates": [{"rho": default, "qp_iterations_max": 0, "qp_iterations_total": 0,
+                                           "qp_solves": 0, "qp_failures": 0}]}
+                    return default, rec
+            if stopped:
+                above[rho] = int(lim)
+                continue
+            complete[rho] = {"rho": rho, "qp_iterations_max": int(worst), "qp_iterations_total": int(total),
+                             "qp_solves": int(solves), "qp_failures": int(fails)}
+            if best is None or (worst, total, pos[rho]) < best:
+                best = (worst, total, pos[rho])
+        if best is not None or limit >= law_limit:
+            break
+        limit = min(law_limit, 4 * limit)
+    chosen = next(r for r in order if r in complete and (complete[r]["qp_iterations_max"],
+                                                         complete[r]["qp_iterations_total"], pos[r]) == best)
+    f = complete[chosen]
+    cands = [complete[r] if r in complete else {"rho": r, "qp_iterations_max_above": above[r]}
+             for r in sorted(set(complete) | set(above), key=lambda r: pos[r])]
+    rec = {"chosen": f"the fewest worst-case iterations on the grid: {f['qp_iterations_max']} "
+                     f"({f['qp_iterations_total']} in all over {f['qp_solves']} QP solves) at rho {chosen:g}",
+           "rule": RHO_CHOICE_RULE, "grid": list(grid), "probe_limits": limits,
+           "scenarios_with_qp": [name for _, _, name in qp_runs], "candidates": cands}
+    return chosen, rec
 
 
 def observer_saturated_mode(cfg: "MPCConfig", G, wd: float | None = None) -> dict:
@@ -637,8 +857,9 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
 
     The engine searches the box with the batch evaluator scoring each candidate's unconstrained
     linear law with the voltage clipped in the kernel (exact whenever no bound is active,
-    an approximation of the QP when one is); the best ``finalists`` distinct candidates are then
-    verified exactly with OSQP in the loop and the best verified one is the design.
+    an approximation of the QP when one is); the best ``finalists`` distinct candidates each get
+    their OSQP rho (:func:`choose_osqp_rho`) and are then verified exactly with OSQP in the loop,
+    and the best verified one is the design.
     """
     G = _plant(problem)
     hs, names, lo, hi, zero = _mpc_space(cfg)
@@ -674,6 +895,10 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
         seen.append(eff)
         k, q, rho, sg, wd = (v[0] for v in weights(x_[None, :]))
         d = mpc_design(problem, cfg, hs[int(k)], float(q), float(rho), float(sg), float(wd))
+        # OSQP's rho for this finalist's QPs: chosen by their iterations in the scenarios (choose_osqp_rho)
+        orho, rec = choose_osqp_rho(problem, d)
+        d = mpc_design(problem, cfg, hs[int(k)], float(q), float(rho), float(sg), float(wd), osqp_rho=orho,
+                       rho_choice=rec)
         sat = observer_saturated_mode(cfg, G, float(wd))
         solver = engine_report(res, settings, names, lo, hi, x_, m_, problem,
                                screening="unconstrained law with the voltage clipped, in the kernel")

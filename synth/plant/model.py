@@ -90,7 +90,8 @@ class Plant:
     open_loop : {"stable", "integrating", "unstable"}
         What the plant file declares the open loop to be.
     input_delay_samples : int
-        Dead time at the input included in ``tf`` (z^-N), samples.
+        Dead time at the input included in ``tf`` (z^-N), samples; ``undelayed_tf`` is the
+        model without it.
     output_unit_assumed : bool
         The source does not state the output unit; ``output_unit`` is an assumption.
     forms : dict
@@ -133,6 +134,23 @@ class Plant:
     def dc_gain(self) -> float:
         """G(1), output unit per V."""
         return self.tf.dcgain()
+
+    @property
+    def undelayed_tf(self) -> DiscreteTF:
+        """The model without its input dead time: ``tf`` times z^N, N = ``input_delay_samples``.
+
+        The plant file's ``input_delay`` appends N zeros to the denominator of the published
+        form (:func:`synth.plant.library.delayed`); this removes exactly those, so the result is
+        the published form's transfer function (the simulators run its realisation behind a
+        delay line of N samples: :mod:`synth.sim.closedloop`).
+        """
+        N = self.input_delay_samples
+        if not N:
+            return self.tf
+        den = self.den
+        if den.size <= N or np.any(den[-N:] != 0):
+            raise ValueError(f"plant {self.name!r}: its denominator does not end in the {N} zeros of its input delay")
+        return DiscreteTF(self.num, den[:-N], self.Ts)
 
     def poles(self) -> np.ndarray:
         return self.tf.poles()

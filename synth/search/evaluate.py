@@ -13,6 +13,12 @@ controller's roots too, and each crossover found on it is refined on the exact l
 response (false position, to 1e-12 relative). The engine's final choice is verified once
 more by :func:`synth.verify.verifier.verify`.
 
+Dead time costs what it is: the kernel runs each plant's undelayed realisation behind a
+delay line (:mod:`synth.sim.closedloop`), and the engine's merit (``evaluate(table=False)``)
+takes a long-delay PID loop's poles from its characteristic polynomial z^N q1(z) - q2(z)
+(:func:`_closed_loop`), with the eigenvalues of the whole closed-loop matrix wherever that
+cannot decide; tables (``table=True``: Monte-Carlo verification) use the eigenvalues always.
+
 One call evaluates B controllers on M plants and every scenario: B x M loops per scenario
 in one kernel call (loops run in parallel). The result is a table of requirement values,
 one column per requirement instance (plant, scenario, step, name), so the same call
@@ -25,13 +31,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ..analysis.margins import frequency_grid
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
-from ..sim.closedloop import DiscreteSS, at_limit, pad_ss, run_loops, tf_to_ss
+from ..sim.closedloop import DiscreteSS, at_limit, delay_line_form, pad_ss, run_loops, tf_to_ss
 
 __all__ = ["ControllerBatch", "BatchResult", "BatchEvaluator", "ModalResponse", "Column", "INFEASIBLE_BASE"]
 
@@ -228,17 +235,19 @@ class BatchEvaluator:
         self.excused = set(problem.excused if excused is None else excused)
         self.unreachable = set(problem.unreachable_steps if unreachable is None else unreachable)
         self.Ts = problem.Ts
-        n = max(1, max(len(p.den) - 1 for p in self.plants))
-        self.ss = []
-        padded = []
-        for p in self.plants:
-            G = tf_to_ss(p.num, p.den)
-            self.ss.append(G)
-            padded.append(pad_ss(G, n) if G.n else pad_ss(DiscreteSS(np.zeros((1, 1)), np.zeros(1), np.zeros(1), G.D), n))
+        # the whole realisation (dead time as shift-register states) for the closed-loop poles and DC gain; the
+        # kernel runs the undelayed one behind a delay line (synth.sim.closedloop): a sample then costs the same
+        # whatever the dead time, and gives the same numbers
+        self.ss = [tf_to_ss(p.num, p.den) for p in self.plants]
+        forms = [delay_line_form(G) for G in self.ss]
+        n = max(1, max(G0.n for G0, _ in forms))
+        padded = [pad_ss(G0, n) if G0.n else pad_ss(DiscreteSS(np.zeros((1, 1)), np.zeros(1), np.zeros(1), G0.D), n)
+                  for G0, _ in forms]
         self.PA = np.stack([g.A for g in padded])
         self.PB = np.stack([g.B for g in padded])
         self.PC = np.stack([g.C for g in padded])
         self.PD = np.array([g.D for g in padded], float)
+        self.PN = np.array([nd for _, nd in forms], np.int64)  # samples of input dead time per plant
         self.scenarios = []
         for sc in problem.scenarios:
             ws = sc.windows
@@ -317,7 +326,7 @@ class BatchEvaluator:
         rq = pr.requirements
         excess = {}  # plant -> how far |L| exceeds 1 above crossover_max (log |L|, nepers): the crossover's miss
         for i, G in enumerate(self.ss):
-            pmax, T1 = _closed_loop(batch, G)
+            pmax, T1 = _closed_loop(batch, G, exact=table, tf=(self.plants[i].num, self.plants[i].den))
             V[:, col_index[(i, None, None, "closed_loop_stable")]] = pmax
             stable = pmax < 1.0
             if rq.zero_steady_state_error:
@@ -337,7 +346,8 @@ class BatchEvaluator:
                     V[:, col_index[(i, None, None, name)]] = q[name] if fill is None else np.where(stable, q[name], fill)
         settle = np.zeros((M, B))
         other = np.zeros((M, B))
-        ill = (1.0 - batch.Dy[None, :] * self.PD[:, None]) <= 0  # (M, B): algebraic loop without a solution
+        # (M, B): algebraic loop without a solution (none with dead time: the feedthrough acts on u_{k-N})
+        ill = ((1.0 - batch.Dy[None, :] * self.PD[:, None]) <= 0) & (self.PN[:, None] == 0)
         loops = self._loops(batch)
         for sc in self.scenarios:
             y, u, uc = self._simulate(loops, sc)  # (M*B, N), plant-major
@@ -398,7 +408,8 @@ class BatchEvaluator:
             rep = lambda a: np.ascontiguousarray(np.repeat(a, B, axis=0))  # noqa: E731  each plant B times
             n = M * B
             self._plants_cache = {"B": key, "arrays": (rep(self.PA), rep(self.PB), rep(self.PC), np.repeat(self.PD, B),
-                                                     np.full(n, self.problem.u_min), np.full(n, self.problem.u_max))}
+                                                     np.full(n, self.problem.u_min), np.full(n, self.problem.u_max),
+                                                     np.repeat(self.PN, B))}
         til = lambda a: np.ascontiguousarray(np.tile(a, (M,) + (1,) * (a.ndim - 1)))  # noqa: E731  controllers M times
         ctl = (til(batch.A), til(batch.Br), til(batch.By), til(batch.C), np.tile(np.asarray(batch.Dr, float), M),
                np.tile(np.asarray(batch.Dy, float), M), til(batch.Baw))
@@ -406,8 +417,8 @@ class BatchEvaluator:
 
     def _simulate(self, loops, sc: _Scenario):
         """Every (plant, controller) loop of one scenario: rows plant-major (row = plant * B + candidate)."""
-        (PA, PB, PC, PD, umin, umax), (A, Br, By, C, Dr, Dy, Baw) = loops
-        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax)
+        (PA, PB, PC, PD, umin, umax, PN), (A, Br, By, C, Dr, Dy, Baw) = loops
+        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN)
 
 
 def _accumulate(objective, acc, sc, y, u, finite, Ts, M, B):
@@ -426,8 +437,12 @@ def _accumulate(objective, acc, sc, y, u, finite, Ts, M, B):
     return acc + np.where(finite, v, np.inf).reshape(M, B)
 
 
-def _closed_loop(batch: ControllerBatch, G):
-    """Spectral radius of every closed loop (plant and controller states) and its DC gain from r to y."""
+def _loop_matrices(batch: ControllerBatch, G):
+    """The linear closed loop of every controller with plant ``G`` (states [plant; controller]): A, Bc, Cy, Dyr, g.
+
+    The batched form of :func:`synth.sim.closedloop.closed_loop_matrices` (g = 1 - Dy D, the
+    algebraic loop's factor).
+    """
     B, m = batch.A.shape[0], batch.A.shape[1]
     n = G.n
     Ap = np.asarray(G.A, float).reshape(n, n)
@@ -449,17 +464,276 @@ def _closed_loop(batch: ControllerBatch, G):
                             axis=1)
         Cy = np.concatenate([np.broadcast_to(Cp[None], (B, 1, n)) + Dp * Ku_x, Dp * Ku_c], axis=2)
         Dyr = Dp * Ku_r
-        ok = np.all(np.isfinite(A), axis=(1, 2)) & (g > 0)
-        pmax = np.full(B, np.inf)
-        if np.any(ok):
-            pmax[ok] = np.max(np.abs(np.linalg.eigvals(A[ok])), axis=1)
-        T1 = np.full(B, np.nan)
+    return A, Bc, Cy, Dyr, g
+
+
+# a loop with dead time of at least this many states (plant, shift register and controller) has its poles found by
+# _delay_poles in the engine's merit: below it the eigenvalues of the closed-loop matrix cost less
+_ROOTS_MIN_ORDER = 40
+# ... when its controller has at most this many states (a PID has 2): the controller's characteristic polynomials
+# come from its eigenvalues, exact to rounding for a small matrix only (an LQR's observer carries the plant's order)
+_ROOTS_MAX_CONTROLLER = 4
+# a loop is taken as stable by the root inclusion only this far inside the unit circle: the characteristic
+# polynomial's coefficients carry the rounding of the controller's; closer to it, the eigenvalues decide
+_ROOTS_MARGIN = 1e-9
+# an unstable loop's radius is taken from the roots when the inclusion pins it this close (relative; the inclusion's
+# radii carry a worst-case bound of the evaluation's rounding, the roots agree with the eigenvalues to about 1e-13)
+_ROOTS_PIN = 1e-7
+
+
+def _closed_loop(batch: ControllerBatch, G, exact: bool = True, tf=None):
+    """Spectral radius of every closed loop (plant and controller states) and its DC gain from r to y.
+
+    Parameters
+    ----------
+    batch : ControllerBatch
+    G : DiscreteSS
+        The plant's whole realisation (dead time as shift-register states).
+    exact : bool
+        True: every radius from the eigenvalues of the closed-loop matrix (the verifier's numbers).
+        False (the engine's merit, which reads whether a loop is stable and, if not, by how much):
+        a loop with dead time, many states, a small controller and a strictly proper undelayed
+        plant whose poles :func:`_delay_poles` proves inside the unit circle (by 1e-9), or
+        outside it with the largest modulus pinned within 1e-7 relative (a worst case of the
+        evaluation's rounding; the roots agree with the eigenvalues to about 1e-13), gets that
+        method's radius (O(N) work per root and iteration instead of O(N^3)) and its DC gain
+        from the undelayed loop (z^-N = 1 at z = 1); every other loop as with ``exact``, so each
+        stability decision is the eigenvalues' one.
+    tf : tuple of ndarray, optional
+        The plant's (num, den), needed for ``exact=False``.
+
+    Returns
+    -------
+    pmax : ndarray (B,)
+        Largest closed-loop pole modulus (inf where the loop is ill-posed or not finite).
+    T1 : ndarray (B,)
+        DC gain from r to y of the stable loops (NaN elsewhere).
+    """
+    B, m = batch.A.shape[0], batch.A.shape[1]
+    n = G.n
+    G0, N = (G.delay_form if G.delay_form is not None else (G, 0))
+    fast = ((not exact) and N > 0 and tf is not None and n + m >= _ROOTS_MIN_ORDER and m <= _ROOTS_MAX_CONTROLLER
+            and float(G0.D) == 0.0)
+    pmax = np.full(B, np.inf)
+    T1 = np.full(B, np.nan)
+    with np.errstate(all="ignore"):
+        if not fast:
+            A, Bc, Cy, Dyr, g = _loop_matrices(batch, G)
+            ok = np.all(np.isfinite(A), axis=(1, 2)) & (g > 0)
+            if np.any(ok):
+                pmax[ok] = np.max(np.abs(np.linalg.eigvals(A[ok])), axis=1)
+        else:
+            # the undelayed loop (n0 + m states) holds every number the whole one does: its matrix is finite when
+            # that one is, and at z = 1 the delay is 1, so it gives the DC gain; the whole matrix only where the
+            # eigenvalues decide
+            A, Bc, Cy, Dyr, g = _loop_matrices(batch, G0)
+            ok = np.all(np.isfinite(A), axis=(1, 2)) & (g > 0)
+            if np.any(ok):
+                rho, bound, low = _delay_poles(batch, tf, N, ok)
+                # stable beyond doubt (every root proven inside the unit circle by a margin), or unstable beyond doubt
+                # with the radius pinned by the inclusion: either way the eigenvalues would say the same
+                stable = bound <= 1.0 - _ROOTS_MARGIN
+                pinned = (low >= 1.0 + _ROOTS_MARGIN) & (bound - low <= _ROOTS_PIN * bound)
+                proven = ok & (stable | pinned)
+                pmax[proven] = rho[proven]
+                todo = np.flatnonzero(ok & ~proven)
+                if todo.size:
+                    Af = _loop_matrices(_rows(batch, todo), G)[0]
+                    fin = np.all(np.isfinite(Af), axis=(1, 2))
+                    if np.any(fin):
+                        pmax[todo[fin]] = np.max(np.abs(np.linalg.eigvals(Af[fin])), axis=1)
         good = ok & (pmax < 1.0)
         if np.any(good):
-            I = np.eye(n + m)[None]
+            I = np.eye(A.shape[1])[None]
             x = np.linalg.solve(I - A[good], Bc[good])
             T1[good] = (Cy[good] @ x)[:, 0, 0] + Dyr[good]
     return pmax, T1
+
+
+def _rows(batch: ControllerBatch, idx: np.ndarray) -> ControllerBatch:
+    """The controllers ``idx`` of a batch (realisations only)."""
+    return ControllerBatch(batch.A[idx], batch.Br[idx], batch.By[idx], batch.C[idx], np.asarray(batch.Dr)[idx],
+                           np.asarray(batch.Dy)[idx], batch.Baw[idx])
+
+
+def _char_polys(M: np.ndarray) -> np.ndarray:
+    """det(zI - M) of every matrix of a stack (B, m, m), descending powers, (B, m + 1): np.poly's, from eigenvalues."""
+    B, m = M.shape[0], M.shape[1]
+    c = np.zeros((B, m + 1), complex)
+    c[:, 0] = 1.0
+    if m:
+        lam = np.linalg.eigvals(M)
+        for k in range(m):  # np.poly's recursion, a(z) (z - lam_k), one root at a time
+            c[:, 1:k + 2] = c[:, 1:k + 2] - lam[:, k:k + 1] * c[:, 0:k + 1]
+    return c.real
+
+
+def _delay_poles(batch: ControllerBatch, tf, N: int, rows: np.ndarray):
+    """Closed-loop poles of a loop with N samples of dead time, from its characteristic polynomial.
+
+    With the plant b(z) / (z^N a0(z)) (den normalised) and the controller's feedback path
+    K(z) = Cc (zI - Ac)^-1 By + Dy = b_c(z) / a_c(z) (u = K y_m), the closed-loop matrix has
+    det(zI - A_cl) = (z^N a0 a_c - b b_c) / (1 - Dy D): the return-difference identity, every
+    mode included (a_c = det(zI - Ac), b_c = Dy a_c + a_c - det(zI - Ac - By Cc)). Its
+    d = N + deg(a0 a_c) roots are found by Aberth-Ehrlich iteration (:func:`_aberth_delay`),
+    each step O(d) per root with f = z^N q1 - q2 evaluated in O(deg q1) (no dense polynomial).
+
+    Returns
+    -------
+    rho : ndarray (B,)
+        Largest modulus of the roots found (NaN where not computed).
+    bound : ndarray (B,)
+        A proven upper bound on every root's modulus: the roots lie in the union of the disks
+        |z - z_i| <= d |W_i| (W_i the Weierstrass correction; Carstensen's inclusion), the
+        evaluation's rounding included. inf where not computed.
+    low : ndarray (B,)
+        A proven lower bound on the largest modulus (the largest approximation's disk, when it
+        meets no other disk, holds exactly one root), -inf where there is none.
+    """
+    num, den = (np.asarray(v, float) for v in tf)
+    num = np.trim_zeros(num, "f") / den[0]
+    den = den / den[0]
+    a0 = den[: den.size - N]
+    idx = np.flatnonzero(rows)
+    Ac = batch.A[idx]
+    By = batch.By[idx]
+    Cc = batch.C[idx]
+    Dy = batch.Dy[idx]
+    ac = _char_polys(Ac)
+    acl = _char_polys(Ac + By[:, :, None] * Cc[:, None, :])
+    bc = Dy[:, None] * ac + ac - acl
+    q1 = np.stack([np.convolve(a0, ac[i]) for i in range(idx.size)])
+    q2 = np.stack([np.convolve(num, bc[i]) for i in range(idx.size)])
+    rho = np.full(rows.size, np.nan)
+    bound = np.full(rows.size, np.inf)
+    low = np.full(rows.size, -np.inf)
+    r_, b_, l_ = np.empty(idx.size), np.empty(idx.size), np.empty(idx.size)
+    fin = np.all(np.isfinite(q1), axis=1) & np.all(np.isfinite(q2), axis=1)
+    _aberth_delay(np.ascontiguousarray(q1), np.ascontiguousarray(q2), int(N), 100, r_, b_, l_)
+    rho[idx] = np.where(fin, r_, np.nan)
+    bound[idx] = np.where(fin, b_, np.inf)
+    low[idx] = np.where(fin, l_, -np.inf)
+    return rho, bound, low
+
+
+@numba.njit(cache=True)
+def _eval_delay(q1, q2, N, z):
+    """f(z) = z^N q1(z) - q2(z), f'(z), and a bound on the rounding error of the computed f (absolute)."""
+    eps = 2.220446049250313e-16
+    a = q1[0] + 0j
+    da = 0j
+    aa = abs(q1[0])
+    az = abs(z)
+    for k in range(1, q1.size):
+        da = da * z + a
+        a = a * z + q1[k]
+        aa = aa * az + abs(q1[k])
+    b = q2[0] + 0j
+    db = 0j
+    bb = abs(q2[0])
+    for k in range(1, q2.size):
+        db = db * z + b
+        b = b * z + q2[k]
+        bb = bb * az + abs(q2[k])
+    # z^(N-1) by repeated squaring: at most 2 log2(N) products, each within sqrt(5) eps (a bound for the error term)
+    p = 1.0 + 0j
+    base = z
+    e = N - 1
+    steps = 0
+    while e > 0:
+        if e & 1:
+            p *= base
+            steps += 1
+        e >>= 1
+        if e:
+            base *= base
+            steps += 1
+    zN1 = p
+    zN = zN1 * z
+    # Horner's error (gamma_2k of the sum of |terms|) for q1 and q2, the power's, and the final products and sum
+    err = eps * (abs(zN) * aa * (4.0 * q1.size + 3.0 * (steps + 2)) + bb * (4.0 * q2.size + 2.0))
+    return zN * a - b, N * zN1 * a + zN * da - db, err
+
+
+@numba.njit(cache=True, parallel=True)
+def _aberth_delay(q1, q2, N, maxit, rho, bound, low):
+    """Roots of z^N q1(z) - q2(z) (q1[0] = 1) for every row: Aberth-Ehrlich, then Carstensen's inclusion radii.
+
+    ``rho[b]``: the largest modulus found; ``bound[b]``: max_i |z_i| + d |W_i| (every root lies
+    in one of those disks, whatever the iteration's convergence), inf when the approximations
+    coincide or are not finite; ``low[b]``: |z_max| - d |W_max| when the disk of the largest
+    approximation meets no other (it then holds exactly one root, so the spectral radius is at
+    least that), else -inf.
+    """
+    eps = 2.220446049250313e-16
+    for bi in numba.prange(q1.shape[0]):
+        c1 = q1[bi]
+        c2 = q2[bi]
+        r = c1.size - 1
+        d = N + r
+        z = np.empty(d, np.complex128)
+        # start on a circle of the roots' geometric-mean modulus, |q2(0)|^(1/d) (roots of a delay loop crowd there)
+        R = abs(c2[c2.size - 1]) ** (1.0 / d) if c2[c2.size - 1] != 0 else 1.0
+        R = min(max(R, 0.1), 10.0)
+        for i in range(d):
+            z[i] = R * np.exp(1j * (2.0 * np.pi * i / d + 0.4))
+        done = np.zeros(d, np.bool_)
+        for it in range(maxit):
+            moved = False
+            for i in range(d):
+                if done[i]:
+                    continue
+                f, df, fe = _eval_delay(c1, c2, N, z[i])
+                if abs(f) <= fe / 16.0:  # a root to working precision: f well inside its rounding
+                    done[i] = True
+                    continue
+                ratio = f / df
+                s = 0j
+                for j in range(d):
+                    if j != i:
+                        s += 1.0 / (z[i] - z[j])
+                w = ratio / (1.0 - ratio * s)
+                z[i] -= w
+                moved = True
+                if abs(w) <= 4.0 * eps * abs(z[i]):
+                    done[i] = True
+            if not moved:
+                break
+        rad = np.empty(d)
+        top = 0.0
+        bnd = 0.0
+        imax = 0
+        for i in range(d):
+            f, df, fe = _eval_delay(c1, c2, N, z[i])
+            p = 1.0 + 0j
+            for j in range(d):
+                if j != i:
+                    p *= z[i] - z[j]
+            ap = abs(p)
+            mz = abs(z[i])
+            if not (ap > 0.0) or not np.isfinite(ap) or not np.isfinite(mz):
+                bnd = np.inf
+                top = np.nan
+                break
+            # |f| plus what its evaluation may have rounded away, so the disk holds the exact polynomial's root
+            rad[i] = d * (abs(f) + fe) / ap
+            bnd = max(bnd, mz + rad[i])
+            if mz > top:
+                top = mz
+                imax = i
+        lo = -np.inf
+        if np.isfinite(bnd):
+            # a disk disjoint from every other holds exactly one root: then the largest modulus is at least this
+            alone = True
+            for j in range(d):
+                if j != imax and abs(z[imax] - z[j]) <= rad[imax] + rad[j]:
+                    alone = False
+                    break
+            if alone:
+                lo = abs(z[imax]) - rad[imax]
+        rho[bi] = top
+        bound[bi] = bnd
+        low[bi] = lo
 
 
 def _refine(f_lo, f_hi, g_lo, g_hi, fun, iters: int = 24):

@@ -1,14 +1,29 @@
-"""Discrete closed-loop simulation with true saturation, back-calculation and feedthrough.
+"""Discrete closed-loop simulation with true saturation, back-calculation, feedthrough and input dead time.
 
-The loop, per sample k (all signals at the plant's sample time):
+The loop, per sample k (all signals at the plant's sample time; README "One sample of the
+closed loop"):
 
-    y0    = C x                                   plant output before feedthrough
-    ym    = y0 + D sat(u_cmd) + d + n              what the sensor reads
-    u_cmd = Cc xc + Dr r + Dy ym                   solved exactly (algebraic loop)
+    v     = u_{k-N}                                what reaches the plant: the input N samples ago
+    y0    = C x (+ D v when N > 0)                 plant output before the feedthrough of u_k
+    ym    = y0 (+ D sat(u_cmd) when N = 0) + d + n  what the sensor reads
+    u_cmd = Cc xc + Dr r + Dy ym                   solved exactly (algebraic loop, N = 0 only)
     u     = sat(u_cmd)                             voltage actually applied
-    y     = y0 + D u + d                           noise-free output (with output disturbance d)
+    y     = y0 (+ D u when N = 0) + d              noise-free output (with output disturbance d)
     xc'   = Ac xc + Br r + By ym + Baw (u - u_cmd) back-calculation enters through Baw
-    x'    = A x + B u
+    x'    = A x + B v                              (N = 0: v = u, the plant's input is this sample's)
+
+**Dead time.** A plant with N samples of input dead time, G(z) = G0(z) z^-N, is simulated
+as its undelayed realisation (A, B, C, D) of G0 fed from a delay line: a ring buffer of the
+last N applied voltages, initialised with the rest input (0 V: every run starts at rest), so
+the plant's input at sample k is u_{k-N} and a sample costs O(n0 + m) work whatever N is.
+:func:`tf_to_ss` realises num/den as before (N of the states a shift register: what the
+closed-loop matrices, margins, LQR and MPC designs read) and recognises the factor z^-N
+(den's trailing exact zeros, which is how a plant file's ``input_delay`` enters the model,
+:func:`synth.plant.library.delayed`); it attaches the delay-line form
+(:attr:`DiscreteSS.delay_form`), which every simulator uses. Both forms give the same
+input-output map; for a strictly proper G0 the same arithmetic to the bit (the shift
+register only adds exact zeros to the sums), so a trajectory does not depend on which one
+ran.
 
 A controller is either error-driven (``B`` a vector, ``D`` a scalar: input r - ym) or
 two-input (``B`` of shape (m, 2), ``D`` of length 2: inputs r and ym), which covers
@@ -16,34 +31,74 @@ observer-based designs such as the integrator-augmented LQR.
 
 The algebraic loop of a plant with direct feedthrough (eap-position) is solved in
 closed form: u_cmd = v - Dy D sat(u_cmd) with v the rest, and f(u) = u + g sat(u),
-g = -Dy D, is monotone when 1 + g > 0, so u = sat(v / (1 + g)) exactly.
+g = -Dy D, is monotone when 1 + g > 0, so u = sat(v / (1 + g)) exactly. With dead time
+there is no algebraic loop: the feedthrough acts on u_{k-N}, known before u_k.
 
 The kernel is compiled with numba and runs a batch of loops at once; plants of
-different order are zero-padded, which leaves their responses unchanged.
+different order are zero-padded, which leaves their responses unchanged, and each loop has
+its own N.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 __all__ = ["DiscreteSS", "Trajectory", "simulate", "simulate_batch", "run_loops", "tf_to_ss", "pad_ss", "two_input",
-           "closed_loop_matrices", "at_limit", "AT_LIMIT_TOL_V"]
+           "closed_loop_matrices", "at_limit", "AT_LIMIT_TOL_V", "delay_line_form", "delay_factor"]
 
 
 @dataclass(frozen=True)
 class DiscreteSS:
-    """Discrete SISO state-space model (A, B, C, D) as float arrays."""
+    """Discrete SISO state-space model (A, B, C, D) as float arrays.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray, float
+        The whole model: x' = A x + B u, y = C x + D u (input V, output in the model's unit).
+    delay_form : tuple of (DiscreteSS, int) or None
+        The same model as N samples of input dead time ahead of an undelayed realisation
+        ``(G0, N)``: x0' = A0 x0 + B0 u_{k-N}, y = C0 x0 + D0 u_{k-N}. Set by :func:`tf_to_ss`
+        for a transfer function with a factor z^-N; the simulators run this form (a delay
+        line instead of N shift-register states). Not part of equality.
+    """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: float
+    delay_form: tuple | None = field(default=None, compare=False, repr=False)
 
     @property
     def n(self) -> int:
         return self.A.shape[0]
+
+
+def delay_line_form(ss: DiscreteSS) -> tuple[DiscreteSS, int]:
+    """``(G0, N)``: the undelayed realisation a simulator runs and the samples of input dead time ahead of it.
+
+    ``(ss, 0)`` for a model without a recognised delay (then ``ss`` itself is simulated, its
+    states including any shift register).
+    """
+    return ss.delay_form if ss.delay_form is not None else (ss, 0)
+
+
+def delay_factor(num, den) -> int:
+    """Samples N of the factor z^-N of num(z)/den(z): den's trailing exact zeros, at most the relative degree.
+
+    A plant file's ``input_delay`` appends exactly N zeros to den
+    (:func:`synth.plant.library.delayed`), so den[:-N] is the published denominator. The cap
+    keeps num/den[:-N] proper; a published pole at z = 0 is a sample of dead time as well
+    (the same transfer function): splitting it off changes no number when what remains is
+    strictly proper, and none beyond rounding when it has feedthrough.
+    """
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    if den.size < 2 or num.size == 0 or not np.any(num != 0):
+        return 0
+    trailing = den.size - np.trim_zeros(den, "b").size
+    return int(max(0, min(trailing, (den.size - 1) - (num.size - 1))))
 
 
 AT_LIMIT_TOL_V = 1e-9  # a voltage this close to a limit counts as at it (a QP's solution lands within its tolerance)
@@ -55,8 +110,35 @@ def at_limit(u, u_min: float, u_max: float):
     return (u <= u_min + AT_LIMIT_TOL_V) | (u >= u_max - AT_LIMIT_TOL_V)
 
 
-def tf_to_ss(num, den) -> DiscreteSS:
-    """Controllable canonical realisation of num(z)/den(z) (descending powers), exact for proper models."""
+def tf_to_ss(num, den, input_delay: int | None = None) -> DiscreteSS:
+    """Controllable canonical realisation of num(z)/den(z) (descending powers), exact for proper models.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Transfer function, descending powers of z (V in, output unit out for a plant).
+    input_delay : int, optional
+        Samples N of a factor z^-N to carry as a delay line (:attr:`DiscreteSS.delay_form`):
+        den must end in N zeros. Default: recognised (:func:`delay_factor`); 0: none, every
+        state in the realisation.
+
+    Returns
+    -------
+    DiscreteSS
+        The realisation of num/den (with N > 0, N of its states a shift register) and, with
+        N > 0, its delay-line form: the realisation of num/den[:-N] and N.
+    """
+    N = delay_factor(num, den) if input_delay is None else int(input_delay)
+    full = _canonical(num, den)
+    if N <= 0:
+        return full
+    d = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    if N > delay_factor(num, den):
+        raise ValueError(f"num/den has no factor z^-{N} that leaves a proper transfer function")
+    return DiscreteSS(full.A, full.B, full.C, full.D, (_canonical(num, d[:-N]), N))
+
+
+def _canonical(num, den) -> DiscreteSS:
     num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
     den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
     if num.size == 0:
@@ -117,8 +199,12 @@ def two_input(ss: DiscreteSS) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True, fastmath=False)
-def _one_loop(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
-    """One closed loop of the module docstring (1-D signals; every state starts at zero)."""
+def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
+    """One closed loop of the module docstring (1-D signals; every state starts at zero, the delay line at 0 V).
+
+    ``nd`` samples of input dead time: ``line`` holds u_{k-nd} .. u_{k-1}, its slot ``j``
+    the oldest, u_{k-nd}, which this sample feeds the plant and then overwrites with u_k.
+    """
     n = A.shape[0]
     m = Ac.shape[0]
     N = r.shape[0]
@@ -126,32 +212,52 @@ def _one_loop(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, 
     xn = np.zeros(n)
     xc = np.zeros(m)
     xcn = np.zeros(m)
-    g = -Dy * D
+    line = np.zeros(max(nd, 1))
+    j = 0
+    # with dead time the feedthrough acts on u_{k-nd}, known before u_k: no algebraic loop
+    g = -Dy * D if nd == 0 else 0.0
     for k in range(N):
         y0 = 0.0
         for i in range(n):
             y0 += C[i] * x[i]
+        ud = 0.0
+        if nd > 0:
+            ud = line[j]
+            if D != 0.0:
+                y0 += D * ud
         v = 0.0
         for i in range(m):
             v += Cc[i] * xc[i]
         v += Dr * r[k] + Dy * (y0 + d[k] + noise[k])
-        u = v / (1.0 + g)
+        if nd == 0:
+            u = v / (1.0 + g)
+        else:
+            u = v
         if u > umax:
             u = umax
         elif u < umin:
             u = umin
-        uc = v - g * u
-        y = y0 + D * u + d[k]
+        if nd == 0:
+            uc = v - g * u
+            y = y0 + D * u + d[k]
+        else:
+            uc = v
+            y = y0 + d[k]
+            line[j] = u
+            j += 1
+            if j == nd:
+                j = 0
         ym = y + noise[k]
         for i in range(m):
             s = Br[i] * r[k] + By[i] * ym + Baw[i] * (u - uc)
-            for j in range(m):
-                s += Ac[i, j] * xc[j]
+            for jj in range(m):
+                s += Ac[i, jj] * xc[jj]
             xcn[i] = s
+        up = u if nd == 0 else ud  # what the plant receives this sample
         for i in range(n):
-            s = B[i] * u
-            for j in range(n):
-                s += A[i, j] * x[j]
+            s = B[i] * up
+            for jj in range(n):
+                s += A[i, jj] * x[jj]
             xn[i] = s
         for i in range(m):
             xc[i] = xcn[i]
@@ -163,7 +269,7 @@ def _one_loop(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, 
 
 
 @numba.njit(cache=True, parallel=True)
-def _kernel(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
+def _kernel(A, B, C, D, ND, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
     """Every loop of a batch (loop index first), in parallel; ``r``, ``d``, ``noise`` have one row per loop or one."""
     nb = A.shape[0]
     rs = 1 if r.shape[0] > 1 else 0
@@ -171,23 +277,29 @@ def _kernel(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_
     ws = 1 if noise.shape[0] > 1 else 0
     for bi in numba.prange(nb):
         b = np.int64(bi)
-        _one_loop(A[b], B[b], C[b], D[b], Ac[b], Br[b], By[b], Cc[b], Dr[b], Dy[b], Baw[b], r[b * rs], d[b * ds],
+        _one_loop(A[b], B[b], C[b], D[b], ND[b], Ac[b], Br[b], By[b], Cc[b], Dr[b], Dy[b], Baw[b], r[b * rs], d[b * ds],
                   noise[b * ws], umin[b], umax[b], y_out[b], u_out[b], uc_out[b])
 
 
-def run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax):
+def run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, delay=None):
     """Run the kernel on stacked arrays (loop index first); returns y, u, u_cmd of shape (loops, N).
 
     The low-level entry of :func:`simulate_batch` for callers that already hold stacked
-    matrices (the batch evaluator): plants (A, B, C, D), controllers (Ac, Br, By, Cc, Dr, Dy,
-    Baw), signals r, d, noise of shape (1, N) or (loops, N), limits umin, umax per loop.
+    matrices (the batch evaluator): plants (A, B, C, D) in their undelayed realisation,
+    controllers (Ac, Br, By, Cc, Dr, Dy, Baw), signals r, d, noise of shape (1, N) or
+    (loops, N), limits umin, umax per loop (V), and ``delay``: samples of input dead time
+    per loop (the delay line of the module docstring; default none).
     """
     nb = A.shape[0]
     N = r.shape[1]
     y = np.empty((nb, N))
     u = np.empty((nb, N))
     uc = np.empty((nb, N))
-    _kernel(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y, u, uc)
+    nd = np.zeros(nb, np.int64) if delay is None else np.ascontiguousarray(np.broadcast_to(
+        np.asarray(delay, np.int64), (nb,)))
+    if np.any(nd < 0):
+        raise ValueError("input delays are whole samples >= 0")
+    _kernel(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y, u, uc)
     return y, u, uc
 
 
@@ -198,7 +310,8 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     Parameters
     ----------
     plants : list of DiscreteSS
-        Discrete plant models (V in, output unit out), all at the same sample time.
+        Discrete plant models (V in, output unit out), all at the same sample time; a model
+        with a delay-line form (:attr:`DiscreteSS.delay_form`) runs as that form.
     controllers : list of DiscreteSS or DiscreteSS
         Controllers, one per plant or one for all: error-driven (input r - ym) or
         two-input (inputs r, ym; ``B`` of shape (m, 2), ``D`` of length 2).
@@ -221,6 +334,9 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     nb = len(plants)
     if len(controllers) != nb:
         raise ValueError("one controller per plant (or a single controller) is expected")
+    forms = [delay_line_form(p) for p in plants]
+    delays = np.array([nd for _, nd in forms], np.int64)
+    plants = [p for p, _ in forms]
     n = max(1, max(p.n for p in plants))
     m = max(1, max(c.n for c in controllers))
     P = [pad_ss(p, n) if p.n else pad_ss(DiscreteSS(np.zeros((1, 1)), np.zeros(1), np.zeros(1), p.D), n) for p in plants]
@@ -247,7 +363,7 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     Cc = np.ascontiguousarray(np.stack([c.C for c in K]))
     Dr = np.array([c.D[0] for c in K], float)
     Dy = np.array([c.D[1] for c in K], float)
-    if np.any(1.0 - Dy * D <= 0):
+    if np.any((1.0 - Dy * D <= 0) & (delays == 0)):
         raise ValueError("the loop is ill-posed: 1 - Dy*D <= 0 for the controller and plant feedthroughs")
     r = np.ascontiguousarray(np.atleast_2d(np.asarray(r, float)))
     N = r.shape[1]
@@ -271,7 +387,7 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     umax = np.broadcast_to(np.asarray(u_limits[1], float), (nb,)).copy()
     if np.any(umin >= umax):
         raise ValueError("actuator limits must satisfy u_min < u_max")
-    return run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, aw, r, d, w, umin, umax)
+    return run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, aw, r, d, w, umin, umax, delays)
 
 
 def simulate(plant: DiscreteSS, controller: DiscreteSS, t: np.ndarray, r: np.ndarray, *,
@@ -285,8 +401,9 @@ def simulate(plant: DiscreteSS, controller: DiscreteSS, t: np.ndarray, r: np.nda
 def closed_loop_matrices(plant: DiscreteSS, controller: DiscreteSS):
     """Linear closed loop (no saturation) from r to (y, u): matrices (A, B, Cy, Dy, Cu, Du).
 
-    States are [plant x; controller xc]. Used for internal stability (all modes, observer
-    included) and the exact DC gain from r to y.
+    States are [plant x; controller xc], the plant's whole realisation (a delay's shift
+    register included: its N states are closed-loop states like any other). Used for
+    internal stability (all modes, observer included) and the exact DC gain from r to y.
     """
     B2, D2 = two_input(controller)
     Dr, Dyc = D2

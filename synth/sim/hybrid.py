@@ -22,6 +22,11 @@ non-integrating mode at its steady value, the integrator mode absorbing the diff
 (:func:`bumpless_state`).
 Saturation is true saturation; the active controller's back-calculation acts as in the
 linear simulator.
+
+Each sample is the one of :mod:`synth.sim.sample` (README "One sample of the closed loop"):
+a model with N samples of input dead time runs as its undelayed realisation fed from a
+delay line, x' = A x + B u_{k-N} (:class:`synth.sim.sample.PlantSampler`); the force model
+starts from rest at contact, its delay line holding its rest input (u - u_c = 0).
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .closedloop import DiscreteSS, two_input
-from .sample import controller_step
+from .sample import PlantSampler, controller_step
 
 __all__ = ["FingerTrajectory", "simulate_finger", "bumpless_state"]
 
@@ -89,10 +94,6 @@ def bumpless_state(ctrl: DiscreteSS, w: np.ndarray, u_target: float) -> np.ndarr
     return x + C * miss / cc if cc > 0 else x
 
 
-def _out(ss: DiscreteSS, x: np.ndarray) -> float:
-    return float(np.asarray(ss.C, float).reshape(-1) @ x) if ss.n else 0.0
-
-
 def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos_aw: np.ndarray,
                     force_ctrl: DiscreteSS, force_aw: np.ndarray, object_at: float, r_position: np.ndarray,
                     r_force: np.ndarray, release_k: int, u_limits: tuple[float, float],
@@ -123,8 +124,8 @@ def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos
     N = len(t)
     lo, hi = u_limits
     out = {k: np.zeros(N) for k in ("mode", "contact", "position", "free", "force", "u", "uc")}
-    xp = np.zeros(Gp.n)
-    xf = np.zeros(Gf.n)
+    xp = PlantSampler(Gp)
+    xf = PlantSampler(Gf)
     ctrls = {POSITION: (pos_ctrl, np.asarray(pos_aw, float)), FORCE: (force_ctrl, np.asarray(force_aw, float))}
     two = {m: two_input(c) for m, (c, _) in ctrls.items()}
     xc = {POSITION: np.zeros(pos_ctrl.n), FORCE: np.zeros(force_ctrl.n)}
@@ -134,11 +135,11 @@ def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos
     switches = []
     retract_k = None
     for k in range(N):
-        p = _out(Gp, xp)
+        p = xp.output()
         if not contact and not released and k < release_k and p >= object_at:
             contact, contact_k, u_c = True, k, u_prev
-            xf = np.zeros(Gf.n)
-        f_raw = _out(Gf, xf) if contact else 0.0
+            xf.reset()
+        f_raw = xf.output() if contact else 0.0
         if contact and released and f_raw <= 0.0:
             contact, lost_k = False, k
         force = max(f_raw, 0.0) if contact else 0.0
@@ -157,9 +158,9 @@ def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos
         B2, D2 = two[mode]
         u, ucmd, xc[mode] = controller_step(ctrl.A, B2, np.asarray(ctrl.C, float).reshape(-1), D2, aw, xc[mode],
                                             r, ym, lo, hi)
-        xp = Gp.A @ xp + Gp.B * u if Gp.n else xp
+        xp.advance(u)
         if contact:
-            xf = Gf.A @ xf + Gf.B * (u - u_c) if Gf.n else xf
+            xf.advance(u - u_c)
         out["mode"][k], out["contact"][k], out["position"][k], out["free"][k] = mode, contact, pos, p
         out["force"][k], out["u"][k], out["uc"][k] = force, u, ucmd
         u_prev = u

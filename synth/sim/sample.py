@@ -10,18 +10,72 @@ with the algebraic loop of plant feedthrough):
     xc'   = Ac xc + Br r + By y_m + Baw (u - u_cmd)   back-calculation through Baw
     x'    = A x + B u
 
+A plant with N samples of input dead time is its undelayed realisation (A, B, C, D) fed
+from a delay line of the last N applied voltages (at rest: the rest input, 0 V): its input
+is u_{k-N}, so ``x' = A x + B u_{k-N}`` and y0 = C x + D u_{k-N} (no algebraic loop then).
+
 :func:`controller_step` is the controller's part for a strictly proper plant (y_m known
-before u): the gripper's two-mode loop and :class:`LinearRunner` use it, and the numba
-kernel computes the same arithmetic in the same order, so the three give the same
-trajectory (tests/sim/test_sample.py pins it).
+before u), :class:`PlantSampler` the plant's part (delay line included): the gripper's
+two-mode loop and the sample-by-sample runner (:class:`LinearRunner`, the MPC) use them,
+and the numba kernel computes the same arithmetic in the same order, so they give the same
+trajectory (tests/sim/test_sample.py pins it, with and without dead time).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .closedloop import DiscreteSS, two_input
+from .closedloop import DiscreteSS, delay_line_form, two_input
 
-__all__ = ["controller_step", "LinearRunner"]
+__all__ = ["controller_step", "LinearRunner", "PlantSampler"]
+
+
+class PlantSampler:
+    """The plant's part of one sample, its delay line included (the module docstring's definition).
+
+    Parameters
+    ----------
+    plant : DiscreteSS
+        The plant (V in); a model with a delay-line form (:attr:`DiscreteSS.delay_form`) runs
+        as that form, x' = A x + B u_{k-N}.
+
+    Notes
+    -----
+    Per sample: :meth:`output` (y0, before this sample's input), then :meth:`advance` with
+    the applied voltage u_k. The delay line is a ring buffer of N slots; the slot read this
+    sample holds u_{k-N} and takes u_k.
+    """
+
+    def __init__(self, plant: DiscreteSS):
+        G, self.N = delay_line_form(plant)
+        self.A = np.asarray(G.A, float).reshape(G.n, G.n)
+        self.B = np.asarray(G.B, float).reshape(G.n)
+        self.C = np.asarray(G.C, float).reshape(G.n)
+        self.D = float(G.D)
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest: every state zero, the delay line holding the rest input (0 V)."""
+        self.x = np.zeros(self.A.shape[0])
+        self.line = np.zeros(self.N)
+        self.j = 0
+
+    def output(self) -> float:
+        """y0 = C x (+ D u_{k-N} with dead time): the output before this sample's input, output unit."""
+        y = float(self.C @ self.x) if self.x.size else 0.0
+        if self.N and self.D != 0.0:
+            y += self.D * float(self.line[self.j])
+        return y
+
+    def advance(self, u: float) -> None:
+        """Apply u_k (V): x' = A x + B u_{k-N} (N = 0: B u_k); u_k enters the delay line."""
+        if self.N:
+            v = float(self.line[self.j])
+            self.line[self.j] = u
+            self.j = (self.j + 1) % self.N
+        else:
+            v = u
+        if self.x.size:
+            self.x = self.A @ self.x + self.B * v
 
 
 def controller_step(A, B2, C, D2, aw, x, r: float, ym: float, u_min: float, u_max: float):

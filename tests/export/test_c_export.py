@@ -356,6 +356,38 @@ def test_mpc_files_api_and_provenance(mpc_exported):
     man = json.loads((d / "export.json").read_text())
     assert man["family"] == "mpc" and man["osqp"]["embedded_mode"] == 1 and man["osqp"]["settings"]["polishing"] is False
     assert man["verified"]["step-plus-0.6mm"] == {"qp_solves": 136, "qp_iterations_max": 50, "qp_failures": 0}
+    _certified_rho_is_exported(d, MS, lock)
+
+
+def _certified_rho_is_exported(d: Path, stem: str, lock: dict) -> float:
+    """The export runs OSQP at the lock's rho (law.solver.rho, chosen at design time): header, workspace, manifest."""
+    law = lock["controller"]["law"]
+    rho = law["solver"]["rho"]
+    assert law["embedded"]["rho"]["value"] == rho
+    h = (d / f"{stem}.h").read_text()
+    flat = re.sub(r"\n \*\s+", " ", h)  # the header's comment with its continuation lines joined
+    assert f"fixed rho {rho!r}," in h and "rho         the fewest worst-case iterations on the grid" in h
+    assert f"at rho {rho:g} (grid 0.0001, 0.0003, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1, 3, 10;" in flat
+    ws = (d / "osqp" / f"{stem}_qp_workspace.c").read_text()
+    assert f"(OSQPFloat){rho:.20f}," in ws  # OSQP's settings and rho vector, as generated for the certified rho
+    man = json.loads((d / "export.json").read_text())
+    assert man["osqp"]["settings"]["rho"] == rho
+    return rho
+
+
+def test_an_mpc_whose_certified_rho_is_not_the_default_is_exported_with_it(tmp_path):
+    """ipmc1's MPC: rho chosen at design time, not OSQP's default 0.1; the export uses the certified rho."""
+    spec = "specs/ipmc1-position-mpc.yaml"
+    lock = json.loads((ROOT / "controllers" / "ipmc1-position-mpc.json").read_text())
+    assert lock["controller"]["law"]["solver"]["rho"] != 0.1
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["export", spec, "--lang", "c", "--out", str(tmp_path)]) == 0
+    d = tmp_path / "ipmc1_position_mpc"
+    rho = _certified_rho_is_exported(d, "ipmc1_position_mpc", lock)
+    assert "(OSQPFloat)0.10000000000000000555," not in (d / "osqp" / "ipmc1_position_mpc_qp_workspace.c").read_text()
+    assert rho != 0.1
 
 
 _LINK_MAIN = r"""
@@ -446,6 +478,8 @@ def _mpc_locks(tmp_path: Path, change) -> Path:
 @pytest.mark.parametrize("edit,needle", [
     ("rho", "no longer holds"),         # a weight of the law 10 x: re-simulated, the numbers move
     ("old_law", "recompile with --relock"),  # a lock of the law before the embedded one
+    ("fixed_rho_law", "law.embedded.rho is missing"),  # a lock of the law before rho was chosen per design
+    ("osqp_rho", "solver.rho is 0.0"),  # OSQP's rho must be positive
     ("fail", "verdict is fail"),
 ])
 def test_bad_mpc_locks_are_refused(tmp_path, capsys, edit, needle):
@@ -455,6 +489,10 @@ def test_bad_mpc_locks_are_refused(tmp_path, capsys, edit, needle):
         elif edit == "old_law":
             c["controller"]["law"]["solver"].update(polishing=True, adaptive_rho=True)
             del c["controller"]["law"]["embedded"]
+        elif edit == "fixed_rho_law":
+            del c["controller"]["law"]["embedded"]["rho"]
+        elif edit == "osqp_rho":
+            c["controller"]["law"]["solver"]["rho"] = c["controller"]["osqp_settings"]["rho"] = 0.0
         else:
             c["verdict"], c["passed"] = "fail", False
     out = tmp_path / "out"

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from synth.families.mpc import (EMBEDDED_FORM, EMBEDDED_SETTINGS, MPCConfig, embedded_law_problems, mpc_design,
-                                qp_error_bound)
+from synth.families.mpc import (EMBEDDED_FORM, EMBEDDED_SETTINGS, OSQP_RHO_DEFAULT, OSQP_RHO_GRID, MPCConfig,
+                                choose_osqp_rho, embedded_law_problems, mpc_design, qp_error_bound, rebuild)
 from synth.sim.closedloop import simulate
 from synth.sim.runner import simulate_runner
 from synth.spec.load import load_problem
@@ -89,8 +89,91 @@ def test_certificate_fields(problem):
     for k, v in EMBEDDED_SETTINGS.items():
         assert law["solver"][k] == v and type(law["solver"][k]) is type(v), k
     assert law["solver"]["time_limit"] >= 1e9 and law["solver"]["max_iter"] == 4000
+    # a law built directly (not by the engine) runs OSQP's default rho, and says it was given, not chosen
+    assert "rho" not in EMBEDDED_SETTINGS and law["solver"]["rho"] == OSQP_RHO_DEFAULT == 0.1
+    assert law["embedded"]["rho"]["value"] == 0.1 and law["embedded"]["rho"]["chosen"].startswith("given")
     assert embedded_law_problems(law, 4000) == []
     assert d.parameters["osqp_settings"] == law["solver"]
+
+
+def test_the_rho_grid():
+    assert len(OSQP_RHO_GRID) == 11 and OSQP_RHO_GRID[0] == 1e-4 and OSQP_RHO_GRID[-1] == 10.0
+    assert OSQP_RHO_DEFAULT in OSQP_RHO_GRID and list(OSQP_RHO_GRID) == sorted(OSQP_RHO_GRID)
+    ratios = [b / a for a, b in zip(OSQP_RHO_GRID, OSQP_RHO_GRID[1:])]
+    assert all(3.0 - 1e-12 <= q <= 10 / 3 + 1e-12 for q in ratios)  # log spaced, two per decade
+
+
+SMALL_SPEC = """plant: ipmc1-position
+controller: {family: mpc, osqp_max_iter: 1000}
+actuator: {min: -3 V, max: 3 V}
+requirements: {settling_time_max: 7.5 s, settling_band: 5 %}
+scenarios:
+"""
+
+
+def _small(tmp_path, scenarios):
+    spec = tmp_path / "s.yaml"
+    spec.write_text(SMALL_SPEC + "".join(f"  - {s}\n" for s in scenarios))
+    return load_problem(spec)
+
+
+def _run_all(problem, d, rho):
+    """Every scenario at one rho, in full: (worst, total, solves, failures, scenarios with a QP)."""
+    from synth.verify.verifier import simulate_scenario
+    d.runner.use_osqp_rho(rho)
+    worst = total = solves = fails = 0
+    with_qp = []
+    for sc in problem.scenarios:
+        simulate_scenario(problem, d, sc)
+        st = d.runner.stats
+        worst, total = max(worst, st.osqp_iters_max), total + sum(i for _, i, _ in st.qp_log)
+        solves, fails = solves + st.osqp_calls, fails + st.failures
+        if st.osqp_calls:
+            with_qp.append(sc.name)
+    return worst, total, solves, fails, with_qp
+
+
+def test_rho_is_the_grid_s_fewest_worst_case_iterations_and_a_stopped_rho_could_not_win(tmp_path):
+    problem = _small(tmp_path, ["{name: big, duration: 3 s, reference: [{at: 0.2 s, value: 0.8 mm}]}",
+                                "{name: small, duration: 3 s, reference: [{at: 0.2 s, value: 50 um}]}"])
+    d = mpc_design(problem, problem.controller, 25, 1.0, 1e-4, 1.0)
+    grid = (1e-3, 1e-2, 0.1, 0.3, 1.0, 10.0)
+    rho, rec = choose_osqp_rho(problem, d, grid=grid)
+    full = {r: _run_all(problem, d, r) for r in grid}  # every rho in full, no run stopped
+    want = min(grid, key=lambda r: (full[r][0], full[r][1], grid.index(r)))
+    assert rho == want and rec["grid"] == list(grid) and [e["rho"] for e in rec["candidates"]] == list(grid)
+    assert rec["scenarios_with_qp"] == full[rho][4] == ["big"]  # the closed-form scenario ran once only
+    stopped = 0
+    for e in rec["candidates"]:
+        w, t, n, f, _ = full[e["rho"]]
+        if "qp_iterations_max" in e:  # a complete run: the law's figures at that rho, exactly
+            assert (e["qp_iterations_max"], e["qp_iterations_total"], e["qp_solves"], e["qp_failures"]) == (w, t, n, f)
+        else:  # stopped: its worst case exceeds the limit, which is at least the chosen rho's
+            stopped += 1
+            assert w > e["qp_iterations_max_above"] >= full[rho][0]
+    assert stopped >= 3 and rec["probe_limits"][0] == 100
+    # the law built with it states it, and its verification is the chosen run
+    d2 = mpc_design(problem, problem.controller, 25, 1.0, 1e-4, 1.0, osqp_rho=rho, rho_choice=rec)
+    law = d2.parameters["law"]
+    assert law["solver"]["rho"] == rho and law["embedded"]["rho"]["value"] == rho
+    assert law["embedded"]["rho"]["candidates"] == rec["candidates"]
+    assert embedded_law_problems(law, 1000) == []
+    assert _run_all(problem, d2, rho)[:4] == full[rho][:4]
+    # rebuilt from a certificate's entry: the certified rho, whatever the grid would choose now
+    entry = dict(d2.parameters, law=json.loads(json.dumps(law)))
+    entry["law"]["solver"]["rho"] = entry["law"]["embedded"]["rho"]["value"] = 0.07
+    again = rebuild(problem, entry)
+    assert again.runner.settings["rho"] == 0.07 and again.parameters["law"]["solver"]["rho"] == 0.07
+    assert again.parameters["law"]["embedded"]["rho"]["candidates"] == rec["candidates"]
+
+
+def test_without_a_qp_sample_rho_stays_the_default(tmp_path):
+    problem = _small(tmp_path, ["{name: small, duration: 3 s, reference: [{at: 0.2 s, value: 50 um}]}"])
+    d = mpc_design(problem, problem.controller, 25, 1.0, 1e-4, 1.0)
+    rho, rec = choose_osqp_rho(problem, d)
+    assert rho == OSQP_RHO_DEFAULT and "no QP sample" in rec["chosen"]
+    assert rec["candidates"] == [{"rho": 0.1, "qp_iterations_max": 0, "qp_iterations_total": 0, "qp_solves": 0,
+                                  "qp_failures": 0}]
 
 
 def test_a_law_that_is_not_the_embedded_one_is_named():
@@ -102,8 +185,21 @@ def test_a_law_that_is_not_the_embedded_one_is_named():
     del old["embedded"]
     old["solver"].update(polishing=True, adaptive_rho=True)
     msgs = embedded_law_problems(old, 4000)
-    assert len(msgs) == 4 and "law.embedded.form is missing" in msgs[0], msgs
+    assert len(msgs) == 5 and "law.embedded.form is missing" in msgs[0], msgs
     assert any("solver.polishing is True" in m for m in msgs) and any("adaptive_rho is True" in m for m in msgs)
+    assert any("law.embedded.rho is missing" in m for m in msgs)
+    # rho is the design's: any positive number, stated alike in solver.rho and embedded.rho.value
+    for r in (1e-4, 0.01, 0.1, 7.5):
+        other = copy.deepcopy(law)
+        other["solver"]["rho"] = other["embedded"]["rho"]["value"] = r
+        assert embedded_law_problems(other, 4000) == [], r
+    for r in (0.0, -0.1, "0.1", True, None):
+        bad = copy.deepcopy(law)
+        bad["solver"]["rho"] = r
+        assert any("solver.rho is" in m and "positive" in m for m in embedded_law_problems(bad, 4000)), r
+    bad = copy.deepcopy(law)
+    bad["embedded"]["rho"]["value"] = law["solver"]["rho"] * 2
+    assert any("law.embedded.rho.value is" in m for m in embedded_law_problems(bad, 4000))
 
 
 def test_verify_refuses_a_lock_whose_law_is_not_the_embedded_one(tmp_path):
@@ -160,6 +256,9 @@ def test_qp_error_bound_holds_against_the_exact_qp(problem):
         worst = max(worst, abs(tr.u[kk] - u_star) / b)
     assert worst < 0.5
     assert qp_error_bound(dict(k, derived=False), 1.0) == math.inf
+    # the bound holds for any positive rho (the law's, in the constants), for no other
+    assert k["rho"] == c.settings["rho"] and qp_error_bound(dict(k, rho=3.0), 1.0) == qp_error_bound(k, 1.0)
+    assert qp_error_bound(dict(k, rho=0.0), 1.0) == math.inf
 
 
 def test_linear_equivalent_in_closed_form_equals_the_batch_and_the_law(problem):

@@ -88,6 +88,15 @@ sample, derived with the certificates' settings (OSQP's embedded law, ``law.embe
   limit is put on it, so a saturated voltage is on the limit (the current certificates: up to ~5e-6 V against
   the exact QP at QP samples, at most 0.25 of this bound; ~4e-12 V where the unconstrained minimiser applies).  A fixed rho makes OSQP's iterates independent of timing.
 
+OSQP's ADMM step rho is the design's (chosen at design time, ``law.solver.rho``, stated again with how it
+was chosen in ``law.embedded.rho``): any positive number is accepted, and the OSQP bound above is used with
+it -- it holds for every rho > 0 (ADMM's y = rho (v - Pi(v)) is in the box's normal cone at z = Pi(v)
+only for rho > 0; rho changes how many iterations meeting the criteria takes, not what they prove) and is
+refused for any other.  The choice is re-derived from its record (:func:`_check_rho_choice`): the rho
+whose complete run has the fewest worst-case iterations (ties: total, then grid order), every stopped
+rho's lower bound at least that, and the chosen rho's worst iterations and QP solves those the
+scenarios' metrics report.
+
 The closed loop with the checker's exact QP is compared with the certificate's metrics at
 tolerances derived from the measured trajectory difference to synth's CSV (twice max |dy|, |du|;
 :func:`_mpc_metric_tolerances`).
@@ -1643,6 +1652,12 @@ class MPCLaw:
         """
         eps_abs = float(settings.get("eps_abs", 1e-3))
         eps_rel = float(settings.get("eps_rel", 1e-3))
+        if "rho" in settings:
+            # the certified ADMM step: the bound holds for every rho > 0 (y = rho (v - Pi v) is in the normal
+            # cone at z = Pi v), and for no other
+            rho = settings["rho"]
+            if not (isinstance(rho, (int, float)) and not isinstance(rho, bool) and math.isfinite(rho) and rho > 0):
+                return math.inf
         P = self.Hj
         q = 2.0 * self.gradient_term(x0, s, u_prev)
         y = -(P @ U + q)
@@ -2035,7 +2050,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     is_mpc = c.get("type") == "mpc"
     law = None
     if is_mpc:
-        law = _mpc_setup(cx, c, spec, nominal, ctrl, Ts)
+        law = _mpc_setup(cx, c, spec, nominal, ctrl, Ts, ver.get("scenarios") or [])
     traj = None
     member_pass = {}
     all_ok = True
@@ -3925,7 +3940,8 @@ def _reverify_member(cx: _Ctx, where: str, wm: dict, spec: SpecData, nominal: Pl
 
 
 # ---------------------------------------------------------------------------------- MPC
-def _mpc_setup(cx: _Ctx, c: dict, spec: SpecData, nominal: PlantModel, ctrl: Controller, Ts: float):
+def _mpc_setup(cx: _Ctx, c: dict, spec: SpecData, nominal: PlantModel, ctrl: Controller, Ts: float,
+               scenarios: list = ()):
     law_d = c.get("law")
     if law_d is None:
         cx.problem("controller", "MPC certificate lacks law (controller['law']): its QP law cannot be rebuilt, "
@@ -3972,6 +3988,7 @@ def _mpc_setup(cx: _Ctx, c: dict, spec: SpecData, nominal: PlantModel, ctrl: Con
     for k in ("eps_abs", "eps_rel"):
         if not isinstance(sol.get(k), (int, float)) or not 0 < float(sol[k]) <= 1e-2:
             cx.problem(where, f"law.solver.{k} = {sol.get(k)!r} is no usable termination tolerance")
+    _check_rho_choice(cx, scenarios, law_d, sol, where)
     if c.get("osqp_settings") is not None and dict(c["osqp_settings"]) != sol:
         diff = sorted(k for k in set(sol) | set(c["osqp_settings"]) if sol.get(k) != c["osqp_settings"].get(k))
         cx.problem(where, f"controller.osqp_settings and law.solver differ in {diff}")
@@ -4048,6 +4065,65 @@ def _mpc_setup(cx: _Ctx, c: dict, spec: SpecData, nominal: PlantModel, ctrl: Con
         cx.problem(where, f"checker self-test: condensed minimiser is not stationary for the explicit cost "
                           f"(|grad| {float(np.max(np.abs(gJ))):.3g})")
     return law
+
+
+def _positive(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+
+
+def _check_rho_choice(cx: _Ctx, scen: list, law_d: dict, sol: dict, where: str) -> None:
+    """OSQP's rho: the design's, any positive number, stated alike in ``law.solver`` and ``law.embedded.rho``;
+    the choice its record states re-derived from the record's own figures and the scenarios' metrics."""
+    rho = sol.get("rho")
+    if not _positive(rho):
+        cx.problem(where, f"law.solver.rho is {rho!r}: OSQP's ADMM step must be a positive number (the QP error "
+                          "bound holds for rho > 0 only)")
+        return
+    emb = law_d.get("embedded") if isinstance(law_d.get("embedded"), dict) else {}
+    rec = emb.get("rho")
+    if not isinstance(rec, dict):
+        cx.problem(where, "law.embedded.rho is missing: the law states its rho and how it was chosen")
+        return
+    cx.close(where, "law.embedded.rho.value vs law.solver.rho", rec.get("value"), rho, rtol=1e-9, atol=0)
+    cands = rec.get("candidates")
+    if cands is None:
+        return  # a rho given, not chosen: any positive rho is the law's
+    grid = rec.get("grid")
+    if not (isinstance(grid, list) and grid and all(_positive(g) for g in grid)):
+        cx.problem(where, f"law.embedded.rho.grid is {grid!r}: a list of positive rhos")
+        return
+    solves = sum(int((s.get("metrics") or {}).get("qp_solves", 0)) for s in scen)
+    worst = max([int((s.get("metrics") or {}).get("qp_iterations_max", 0)) for s in scen] or [0])
+    complete = [e for e in cands if isinstance(e, dict) and "qp_iterations_max" in e]
+    stopped = [e for e in cands if isinstance(e, dict) and "qp_iterations_max_above" in e]
+    if len(complete) + len(stopped) != len(cands) or not complete:
+        cx.problem(where, "law.embedded.rho.candidates: every entry has qp_iterations_max (a complete run) or "
+                          "qp_iterations_max_above (a run stopped early), and one at least is complete")
+        return
+    for e in cands:
+        if not any(_positive(e.get("rho")) and math.isclose(float(e["rho"]), float(g), rel_tol=1e-9) for g in grid):
+            cx.problem(where, f"law.embedded.rho.candidates: rho {e.get('rho')!r} is not on the grid")
+            return
+    if scen and solves == 0:
+        # closed form everywhere: no QP to choose a rho by; the law keeps OSQP's default
+        cx.close(where, "law.solver.rho with no QP sample (OSQP's default)", rho, 0.1, rtol=1e-9, atol=0)
+        return
+
+    def pos(e):
+        return min(range(len(grid)), key=lambda i: abs(math.log(float(grid[i]) / float(e["rho"]))))
+    best = min(complete, key=lambda e: (int(e["qp_iterations_max"]), int(e.get("qp_iterations_total", 0)), pos(e)))
+    cx.close(where, "law.solver.rho vs the rho its record's rule chooses (fewest worst-case iterations, then total, "
+                    "then grid order)", rho, float(best["rho"]), rtol=1e-9, atol=0)
+    for e in stopped:
+        if int(e["qp_iterations_max_above"]) < int(best["qp_iterations_max"]):
+            cx.fail(where, f"law.embedded.rho: rho {e['rho']!r} was stopped above "
+                           f"{e['qp_iterations_max_above']} iterations, fewer than the chosen rho's worst case",
+                    int(e["qp_iterations_max_above"]), int(best["qp_iterations_max"]), "above >= chosen worst")
+    if scen:
+        cx.equal(where, "the chosen rho's qp_iterations_max vs the scenarios' (metrics.qp_iterations_max)",
+                 int(best["qp_iterations_max"]), worst)
+        cx.equal(where, "the chosen rho's qp_solves vs the scenarios' (metrics.qp_solves)",
+                 int(best.get("qp_solves", -1)), solves)
 
 
 def _explicit_cost_gradient(law: MPCLaw, x0, s: float, u_prev: float, U) -> np.ndarray:
@@ -4143,7 +4219,7 @@ def _check_mpc_scenario(cx: _Ctx, nm: str, sc: ScenarioSpec, spec: SpecData, pm:
     met = cs.get("metrics") or {}
     fallback = set(int(k) for k in (met.get("qp_fallback_samples") or []))
     settings = dict(c.get("osqp_settings") or {})
-    settings.update({k: v for k, v in law.solver.items() if k in ("eps_abs", "eps_rel")})
+    settings.update({k: v for k, v in law.solver.items() if k in ("eps_abs", "eps_rel", "rho")})
     stats = cx.report.stats.setdefault("mpc", {"max_du": 0.0, "max_ratio": 0.0, "clarabel": 0, "active_set": 0,
                                                "max_as_vs_clarabel": 0.0, "max_tol": 0.0})
     n_fail = 0

@@ -166,8 +166,46 @@ def test_mpc_law_that_is_not_the_embedded_one(tmp_path):
     cert["controller"]["osqp_settings"] = dict(law["solver"])
     msg = _fails(_write(tmp_path, MPC, cert))
     for needle in ("law.embedded.form is None", "law.solver.polishing is True", "law.solver.adaptive_rho is True",
-                   "law.embedded.snap_V is None"):
+                   "law.embedded.snap_V is None", "law.embedded.rho is missing"):
         assert needle in msg, msg
+
+
+def _set_osqp_rho(cert: dict, rho) -> None:
+    """OSQP's rho changed consistently: law.solver, controller.osqp_settings and law.embedded.rho.value."""
+    c = cert["controller"]
+    c["law"]["solver"]["rho"] = rho
+    c["osqp_settings"]["rho"] = rho
+    c["law"]["embedded"]["rho"]["value"] = rho
+
+
+def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path):
+    """Any positive rho is a law, but the certified one must be the choice its own record's rule makes."""
+    cert = _mpc_with_law()
+    rec = cert["controller"]["law"]["embedded"]["rho"]
+    assert rec["value"] == cert["controller"]["law"]["solver"]["rho"] and rec["candidates"], rec
+    # the runner-up (fewest worst iterations after the chosen one): the checker's replay at it stays cheap
+    other = min((e for e in rec["candidates"] if e["rho"] != rec["value"] and "qp_iterations_max" in e),
+                key=lambda e: (e["qp_iterations_max"], e.get("qp_iterations_total", 0)))["rho"]
+    _set_osqp_rho(cert, other)
+    msg = _fails(_write(tmp_path, MPC, cert))
+    assert "law.solver.rho vs the rho its record's rule chooses" in msg, msg
+
+
+def test_mpc_osqp_rho_must_be_positive(tmp_path):
+    cert = _mpc_with_law()
+    _set_osqp_rho(cert, -cert["controller"]["law"]["solver"]["rho"])
+    msg = _fails(_write(tmp_path, MPC, cert))
+    assert "law.solver.rho is -" in msg and "must be a positive number" in msg, msg
+
+
+def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path):
+    """The chosen rho's worst iterations in the record are the scenarios' metrics.qp_iterations_max."""
+    cert = _mpc_with_law()
+    rec = cert["controller"]["law"]["embedded"]["rho"]
+    chosen = next(e for e in rec["candidates"] if e["rho"] == rec["value"])
+    chosen["qp_iterations_max"] -= 25
+    msg = _fails(_write(tmp_path, MPC, cert))
+    assert "the chosen rho's qp_iterations_max vs the scenarios'" in msg, msg
 
 
 # ------------------------------------------------------------------------------------------------

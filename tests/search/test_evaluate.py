@@ -27,7 +27,25 @@ def _candidates(problem, n=12, seed=0):
     return gains(X)[:5]
 
 
+@pytest.fixture(scope="module")
+def delayed_problem():
+    """The PID spec of the lag with 10 samples of input dead time (tests/data), every loop requirement added."""
+    from dataclasses import replace
+    p = load_problem("tests/data/lag-dead-time-pid.yaml")
+    return replace(p, requirements=p.requirements.replace(gain_margin_min=6.0, crossover_max=2.0))
+
+
 def test_batch_values_equal_the_verifier(problem):
+    _values_equal_the_verifier(problem)
+
+
+def test_batch_values_equal_the_verifier_with_dead_time(delayed_problem):
+    """The kernel's delay line and the verifier's (its plant from problem.plant_ss()) give the same numbers."""
+    assert delayed_problem.plant.input_delay_samples == 10
+    _values_equal_the_verifier(delayed_problem)
+
+
+def _values_equal_the_verifier(problem):
     Kp, Ki, Kd, T, Ka = _candidates(problem)
     ev = BatchEvaluator(problem)
     res = ev.evaluate(pid_batch(Kp, Ki, Kd, T, Ka, problem.Ts), table=True)
@@ -100,3 +118,43 @@ def test_two_degree_of_freedom_batch_equals_its_realisation(problem):
     one = simulate(G, ss, t, r, u_limits=(-3, 3), anti_windup=aw)
     k = int(np.argmax(r > 0))
     assert one.u[k] == pytest.approx(0.7 * 2.0 * 0.1 + 9.0 * 0.0 * 0.1, abs=1e-12)
+
+
+def _long_delay_problem(tmp_path, N=60):
+    """1/(s + 1) at Ts = 20 ms with N samples of dead time, a PID spec: N + 3 closed-loop states."""
+    (tmp_path / "pyproject.toml").write_text('[project]\nname = "t"\nversion = "0"\n')
+    (tmp_path / "plants").mkdir()
+    (tmp_path / "plants" / "lag-long.yaml").write_text(
+        "name: lag-long\ndescription: lag with dead time\nquantity: position\ninput_unit: V\noutput_unit: mm\n"
+        f"sample_time: 0.02\ninput_delay: {N} samples\ndiscretization: zoh\n"
+        "published:\n  ct_tf: {num: [1], den: [1, 1], source: test}\nuse: ct_tf\nuse_reason: test\nprovenance: test\n")
+    (tmp_path / "s.yaml").write_text(
+        "plant: lag-long\ncontroller: {family: pid}\nactuator: {min: -10 V, max: 10 V}\n"
+        "requirements: {overshoot_max: 20 %, settling_time_max: 25 s, settling_band: 2 %,"
+        " zero_steady_state_error: true, phase_margin_min: 45 deg}\n"
+        "scenarios:\n  - {name: step, duration: 30 s, reference: [{at: 1 s, value: 1 mm}]}\n")
+    return load_problem(tmp_path / "s.yaml")
+
+
+def test_long_dead_time_stability_from_the_roots_is_the_eigenvalues(tmp_path):
+    """The engine's merit on a long dead time: poles from the characteristic polynomial, decisions the eigenvalues'."""
+    from synth.search.evaluate import _closed_loop, _delay_poles
+    problem = _long_delay_problem(tmp_path)
+    ev = BatchEvaluator(problem)
+    G, p = ev.ss[0], ev.plants[0]
+    assert G.delay_form[1] == 60 and G.n == 61
+    Kp, Ki, Kd, T, Ka = _candidates(problem, n=60, seed=2)
+    b = pid_batch(Kp, Ki, Kd, T, Ka, problem.Ts)
+    exact, T1e = _closed_loop(b, G, exact=True)
+    fast, T1f = _closed_loop(b, G, exact=False, tf=(p.num, p.den))
+    assert np.array_equal(exact < 1, fast < 1) and 0 < np.sum(exact < 1) < exact.size
+    np.testing.assert_allclose(fast, exact, rtol=1e-10)
+    np.testing.assert_allclose(T1f, T1e, rtol=1e-12, atol=1e-12)
+    rho, bound, low = _delay_poles(b, (p.num, p.den), 60, np.ones(exact.size, bool))
+    # the inclusion holds the eigenvalues' radius: low <= radius <= bound
+    assert np.all(exact <= bound * (1 + 1e-12)) and np.all(exact >= low * (1 - 1e-12))
+    assert np.sum(np.isfinite(low)) > 0 and np.all(np.isfinite(bound))
+    # the engine's merit (roots) and the table's (eigenvalues): the same verdicts and merits to rounding
+    m, t = ev.evaluate(b), ev.evaluate(b, table=True)
+    assert np.array_equal(m.feasible, t.feasible)
+    np.testing.assert_allclose(m.merit, t.merit, rtol=1e-12)

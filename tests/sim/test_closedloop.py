@@ -81,3 +81,84 @@ def test_output_disturbance_is_rejected_by_integral_action():
     tr = simulate(G, C, t, np.zeros_like(t), disturbance=d)
     assert tr.y[250] == pytest.approx(0.05)     # the disturbance shows at once (the plant has not reacted)
     assert abs(tr.y[-1]) < 1e-6              # and is removed in steady state
+
+
+def test_dead_time_runs_as_a_delay_line_and_equals_python_control():
+    """G0(z) z^-N simulated as G0 behind a ring buffer of N voltages is the delayed model, linear or saturated."""
+    from synth.plant.library import delayed
+    p = load_plant("ipmc1-position")
+    N = 7
+    Gd = delayed(p.tf, N)
+    G = tf_to_ss(Gd.num, Gd.den)
+    assert G.delay_form[1] == N and G.delay_form[0].n == 4 and G.n == 4 + N  # the whole realisation stays as it was
+    C = tf_to_ss([0.3, 0.0135 - 0.3], [1, -1])
+    t = np.arange(4000) * p.Ts
+    r = np.where(t >= 0.5, 0.5, 0.0)
+    tr = simulate(G, C, t, r)
+    T = ct.feedback(ct.tf([0.3, 0.0135 - 0.3], [1, -1], p.Ts) * ct.tf(Gd.num, Gd.den, p.Ts), 1)
+    ref = ct.forced_response(T, t, r).outputs
+    assert np.max(np.abs(tr.y - ref)) <= 1e-9 * max(1.0, np.max(np.abs(ref)))
+    sat = simulate(G, C, t, r, u_limits=(-0.5, 0.5))
+    regs = simulate(tf_to_ss(Gd.num, Gd.den, input_delay=0), C, t, r, u_limits=(-0.5, 0.5))
+    assert np.any(np.abs(sat.u) >= 0.5) and np.array_equal(sat.y, regs.y) and np.array_equal(sat.u, regs.u)
+
+
+def test_dead_time_with_feedthrough_acts_on_the_delayed_input():
+    """D u_{k-N}: no algebraic loop with dead time; the same run as the shift-register realisation, to rounding."""
+    from synth.plant.library import delayed
+    p = load_plant("eap-position")   # direct feedthrough
+    Gd = delayed(p.tf, 3)
+    G = tf_to_ss(Gd.num, Gd.den)
+    G0, N = G.delay_form
+    assert N == 3 and G0.D != 0 and G.D == 0
+    C = tf_to_ss([2.0, -1.9], [1, -1])
+    t = np.arange(3000) * p.Ts
+    r = np.where(t >= 0.1, 1.0, 0.0)
+    a = simulate(G, C, t, r, u_limits=(-3, 3))
+    b = simulate(tf_to_ss(Gd.num, Gd.den, input_delay=0), C, t, r, u_limits=(-3, 3))
+    assert np.max(np.abs(a.y - b.y)) <= 1e-12 * max(1.0, np.max(np.abs(b.y)))
+    assert np.max(np.abs(a.u - b.u)) <= 1e-12 * max(1.0, np.max(np.abs(b.u)))
+
+
+def test_batch_with_different_delays_and_orders_equals_single_runs():
+    from synth.plant.library import delayed
+    p1, p3 = load_plant("ipmc1-position"), load_plant("ipmc3-position")
+    plants = [tf_to_ss(p1.num, p1.den), tf_to_ss(*_nd(delayed(p3.tf, 12))), tf_to_ss(*_nd(delayed(p1.tf, 1)))]
+    C = tf_to_ss([0.6, 0.0135 - 0.6], [1, -1])
+    t = np.arange(2000) * 0.004
+    r = np.ones_like(t) * 0.3
+    y, u, _ = simulate_batch(plants, C, r, u_limits=(-3, 3))
+    for i, G in enumerate(plants):
+        single = simulate(G, C, t, r, u_limits=(-3, 3))
+        np.testing.assert_allclose(single.y, y[i], rtol=1e-12, atol=1e-15)
+
+
+def _nd(tf):
+    return tf.num, tf.den
+
+
+@pytest.mark.parametrize("num,den,N", [
+    ([1.0], [1.0, -0.5, 0, 0, 0], 3),        # z^-3 / (z - 0.5)
+    ([1.0, 0.2], [1.0, -0.5, 0, 0], 2),      # (z + 0.2) z^-2 / (z - 0.5): the undelayed part has feedthrough
+    ([1.0, 0.2, 0.1], [1.0, -0.5, 0, 0], 1),  # relative degree 1: one zero of den is dead time, the other a pole
+    ([1.0, 0.2], [1.0, -0.5], 0),            # no trailing zeros
+    ([0.0, 0.0], [1.0, 0.0], 0),             # an all-zero numerator
+])
+def test_the_dead_time_factor_of_a_transfer_function(num, den, N):
+    from synth.sim.closedloop import delay_factor
+    assert delay_factor(num, den) == N
+    G = tf_to_ss(num, den)
+    assert (G.delay_form is None) == (N == 0)
+    if N:
+        assert G.delay_form[1] == N and G.delay_form[0].n == len(den) - 1 - N
+    with pytest.raises(ValueError):
+        tf_to_ss(num, den, input_delay=N + 1)
+
+
+def test_the_plant_exposes_its_undelayed_model():
+    p = load_plant("tests/data/plants/lag-dead-time.yaml")
+    U = p.undelayed_tf
+    assert p.input_delay_samples == 10 and len(U.den) == 2 and np.array_equal(U.den, p.den[:2])
+    G0, N = tf_to_ss(p.num, p.den).delay_form
+    W = tf_to_ss(U.num, U.den)
+    assert N == p.input_delay_samples and np.array_equal(G0.A, W.A) and np.array_equal(G0.C, W.C)
