@@ -48,35 +48,32 @@ def test_the_committed_locks_pass_one_item_per_requirement(project):
     assert "finger3.yaml::step-0.3mm step 0: overshoot" in out and "finger3.yaml::loop: phase_margin" in out
 
 
-def test_a_tightened_spec_fails_naming_the_spec(project, tmp_path):
+def test_what_broke_is_named_a_tightened_spec_a_lock_that_fails_and_an_invalid_spec(project, tmp_path):
+    """One pytest run over three broken specs (each failure is its own item, so they do not mask each other)."""
     p = tmp_path / "p"
     shutil.copytree(project, p)
-    spec = p / "specs" / "finger3.yaml"
+    # 1. finger3b: a copy of the spec with its own lock, then tightened
+    shutil.copy(p / "specs" / "finger3.yaml", p / "specs" / "finger3b.yaml")
+    shutil.copy(p / "controllers" / "finger3.json", p / "controllers" / "finger3b.json")
+    spec = p / "specs" / "finger3b.yaml"
     spec.write_text(spec.read_text().replace("overshoot_max: 20 %", "overshoot_max: 1 %"))
-    code, out = _pytest(p, "--synth", "specs")
-    assert code == 1, out
-    assert "spec changed since the lock was written: recompile" in out and "finger3.yaml" in out
-
-
-def test_a_lock_that_no_longer_meets_a_requirement_fails_with_its_value_and_limit(project, tmp_path):
-    p = tmp_path / "p"
-    shutil.copytree(project, p)
+    # 2. finger3: its lock's controller at a twentieth of its gain, far too slow
     f = p / "controllers" / "finger3.json"
     c = json.loads(f.read_text())
     s = c["controller"]["state_space"]
-    s["C"] = [0.05 * x for x in s["C"]]  # the controller at a twentieth of its gain: far too slow
+    s["C"] = [0.05 * x for x in s["C"]]
     s["D"] = [0.05 * x for x in s["D"]] if isinstance(s["D"], list) else 0.05 * s["D"]
     f.write_text(json.dumps(c))
-    code, out = _pytest(p, "--synth", "specs")
-    assert code == 1, out
-    assert "step-0.3mm step 0: rise_time: rise_time = 3.04" in out and "limit <= 2.5 s" in out, out
-
-
-def test_an_invalid_spec_is_one_failed_item_with_its_line(project, tmp_path):
-    p = tmp_path / "p"
-    shutil.copytree(project, p)
+    # 3. broken: not a valid spec
     (p / "specs" / "broken.yaml").write_text("plant: ipmc3-position\ncontroler: {family: pid}\n")
-    code, out = _pytest(p, "--synth", "specs")
+    code, out = _pytest(p, "--synth", "specs", "-rf")
     assert code == 1, out
-    assert "1 failed" in out and "broken.yaml:2:1" in out and "did you mean 'controller'" in out, out
-    assert "error" not in out.splitlines()[-1], out  # a failed item, not a collection error
+    fails = [ln for ln in out.splitlines() if ln.startswith("FAILED ")]
+    b = [ln for ln in fails if "finger3b.yaml" in ln]
+    assert b and all("spec changed since the lock was written: recompile" in ln or "finger3b.yaml::" in ln
+                     for ln in b), out
+    assert "spec changed since the lock was written: recompile" in out
+    assert "step-0.3mm step 0: rise_time: rise_time = 3.04" in out and "limit <= 2.5 s" in out, out
+    broken = [ln for ln in fails if "broken.yaml" in ln]
+    assert len(broken) == 1 and "broken.yaml:2:1" in out and "did you mean 'controller'" in out, out
+    assert "error" not in out.splitlines()[-1], out  # failed items, not a collection error
