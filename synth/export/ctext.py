@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["REPLAY_TOL_V", "MPC_TIMING_PASSES", "SCALARS", "CFLAGS", "lit", "REPLAY_HELPERS_C"]
+__all__ = ["REPLAY_TOL_V", "MPC_TIMING_PASSES", "SCALARS", "CFLAGS", "lit", "REPLAY_HELPERS_C", "REPLAY_READ_C"]
 
 # max |u_C - u_verified| a replay may show, V: a double build computes the verified arithmetic (rounding
 # only); a float build rounds every coefficient and every product to 24 bits, and its integrator carries
@@ -107,4 +107,55 @@ static double elapsed_ns(const struct timespec *a, const struct timespec *b)
     return (double)(b->tv_sec - a->tv_sec) * 1e9 + (double)(b->tv_nsec - a->tv_nsec);
 }
 
+"""
+
+
+# the replay harnesses' reading of a scenario CSV (t,r,y,u,u_cmd[,noise]) into `rows`: one text for the linear
+# and the MPC harness (each declares path, in, line, cols, lineno, rows and the helpers of REPLAY_HELPERS_C)
+REPLAY_READ_C = r"""    if (path != NULL && strcmp(path, "-") != 0) {
+        in = fopen(path, "r");
+        if (in == NULL) {
+            perror(path);
+            return 2;
+        }
+    } else {
+        path = "<stdin>";
+    }
+    if (fgets(line, sizeof line, in) == NULL) {
+        fprintf(stderr, "replay: %s: empty, expected the header t,r,y,u,u_cmd\n", path);
+        return 2;
+    }
+    chomp(line);
+    if (strcmp(line, "t,r,y,u,u_cmd") == 0) {
+        cols = 5;
+    } else if (strcmp(line, "t,r,y,u,u_cmd,noise") == 0) {
+        cols = 6;
+    } else {
+        fprintf(stderr, "replay: %s:1: header is '%s', expected t,r,y,u,u_cmd (and optionally ,noise)\n", path, line);
+        return 2;
+    }
+    while (fgets(line, sizeof line, in) != NULL) {
+        double v[6];
+        lineno++;
+        if (strchr(line, '\n') == NULL && !feof(in)) {
+            fprintf(stderr, "replay: %s:%ld: line longer than %d characters\n", path, lineno, LINE_CHARS);
+            return 2;
+        }
+        chomp(line);
+        if (line[0] == '\0') continue;
+        if (numbers(line, v, cols) != 0) {
+            fprintf(stderr, "replay: %s:%ld: expected %d comma-separated numbers, found '%s'\n", path, lineno, cols, line);
+            return 2;
+        }
+        /* the measurement the verified controller saw: y + noise (y already holds any output disturbance) */
+        if (push(&rows, v[0], v[1], cols == 6 ? v[2] + v[5] : v[2], v[3]) != 0) {
+            fprintf(stderr, "replay: out of memory at %s:%ld\n", path, lineno);
+            return 2;
+        }
+    }
+    if (in != stdin) fclose(in);
+    if (rows.n == 0) {
+        fprintf(stderr, "replay: %s: no samples after the header\n", path);
+        return 2;
+    }
 """

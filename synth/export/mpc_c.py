@@ -42,12 +42,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..errors import InputError
 from ..families.mpc import EMBEDDED_FORM, MPCController
 from ..jsonio import dumps
 from ..sim.hybrid import bumpless_state
-from .ctext import CFLAGS, REPLAY_HELPERS_C, REPLAY_TOL_V, lit
+from .ctext import CFLAGS, REPLAY_HELPERS_C, REPLAY_READ_C, REPLAY_TOL_V, lit
 from .osqp_code import OSQP_SUBDIR, generate
 
 __all__ = ["MPCLaw", "mpc_law", "render_mpc", "MPC_CFLAGS_OSQP", "parse_replay_mpc", "lock_counts"]
@@ -561,52 +561,7 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    if (path != NULL && strcmp(path, "-") != 0) {
-        in = fopen(path, "r");
-        if (in == NULL) {
-            perror(path);
-            return 2;
-        }
-    } else {
-        path = "<stdin>";
-    }
-    if (fgets(line, sizeof line, in) == NULL) {
-        fprintf(stderr, "replay: %s: empty, expected the header t,r,y,u,u_cmd\n", path);
-        return 2;
-    }
-    chomp(line);
-    if (strcmp(line, "t,r,y,u,u_cmd") == 0) {
-        cols = 5;
-    } else if (strcmp(line, "t,r,y,u,u_cmd,noise") == 0) {
-        cols = 6;
-    } else {
-        fprintf(stderr, "replay: %s:1: header is '%s', expected t,r,y,u,u_cmd (and optionally ,noise)\n", path, line);
-        return 2;
-    }
-    while (fgets(line, sizeof line, in) != NULL) {
-        double v[6];
-        lineno++;
-        if (strchr(line, '\n') == NULL && !feof(in)) {
-            fprintf(stderr, "replay: %s:%ld: line longer than %d characters\n", path, lineno, LINE_CHARS);
-            return 2;
-        }
-        chomp(line);
-        if (line[0] == '\0') continue;
-        if (numbers(line, v, cols) != 0) {
-            fprintf(stderr, "replay: %s:%ld: expected %d comma-separated numbers, found '%s'\n", path, lineno, cols, line);
-            return 2;
-        }
-        if (push(&rows, v[0], v[1], cols == 6 ? v[2] + v[5] : v[2], v[3]) != 0) {
-            fprintf(stderr, "replay: out of memory at %s:%ld\n", path, lineno);
-            return 2;
-        }
-    }
-    if (in != stdin) fclose(in);
-    if (rows.n == 0) {
-        fprintf(stderr, "replay: %s: no samples after the header\n", path);
-        return 2;
-    }
-    if (opath != NULL) {
+""" + REPLAY_READ_C + r"""    if (opath != NULL) {
         out = fopen(opath, "w");
         if (out == NULL) {
             perror(opath);
