@@ -23,10 +23,13 @@ from .problem import DesignProblem
 from .verify.verifier import Verification
 
 __all__ = ["certificate", "lock_certificate", "design_from_certificate", "controller_entry", "summary_of",
-           "trajectories_of", "BUILD_ONLY", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
+           "trajectories_of", "BUILD_ONLY", "CERTIFICATE_FORMAT", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
 
 # in build/<spec>/controller.json, never in the lock certificate: they depend on the machine or on this run
 BUILD_ONLY = ("timing", "other_designs", "versions", "lock")
+# what a certificate holds; raised when a version derives more from a design (a new field, a renamed one): a
+# committed lock of an older format then keeps its design and gets its derived sections anew (synth.lock)
+CERTIFICATE_FORMAT = 1
 NUMERICAL_PACKAGES = ("numpy", "scipy", "control", "osqp", "cvxpy", "casadi", "numba", "llvmlite", "highspy",
                       "clarabel", "matplotlib")
 
@@ -83,6 +86,7 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
     plant = problem.plant
     cert = {
         "synth_version": __version__,
+        "certificate_format": CERTIFICATE_FORMAT,
         "spec": problem.spec_path,
         "spec_sha256": problem.spec_sha256,
         "plant": plant.name,
@@ -294,6 +298,7 @@ class Certificate(_Model):
     """A synth certificate (``build/<spec>/controller.json``; the lock in ``controllers/`` omits BUILD_ONLY)."""
 
     synth_version: str
+    certificate_format: int = Field(default=1, ge=1)  # absent in the certificates written before it was recorded
     spec: str
     spec_sha256: str
     plant: str

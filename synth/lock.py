@@ -23,16 +23,17 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .certificate import design_from_certificate, read_certificate
+from .certificate import CERTIFICATE_FORMAT, design_from_certificate, read_certificate, summary_of
 from .diagnosis import apply_proofs, failed_settling, reachability_proofs, settling_proofs, step_bounds, verdict
 from .errors import InputError
+from .jsonio import to_plain
 from .problem import DesignProblem
 from .spec.load import load_problem
 from .verify.montecarlo import verify_uncertainty
 from .verify.verifier import Verification, objective_value, verify
 
 __all__ = ["LockCheck", "LockDecision", "check_certificate", "check_locked", "verify_locked", "read_lock",
-           "decide_lock", "changed_numbers", "same_value", "LOCK_MARGIN", "VERIFY_REL_TOL", "VERIFY_ABS_TOL"]
+           "decide_lock", "refreshed_certificate", "changed_numbers", "same_value", "LOCK_MARGIN", "VERIFY_REL_TOL", "VERIFY_ABS_TOL"]
 
 VERIFY_REL_TOL = 1e-6  # a re-simulated requirement value may differ from the recorded one by this much, relative
 #                        to the value or to the requirement's limit ...
@@ -49,6 +50,7 @@ class LockCheck:
     verification: Verification | None = None
     certificate: dict | None = None
     why: list = field(default_factory=list)  # the verdict's reasons for the re-verified design
+    uncertainty: list = field(default_factory=list)  # the uncertainty sets' reports, recomputed
 
 
 def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | None = None,
@@ -115,7 +117,7 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
             if u0["passed_members"] != rep["passed_members"] or u0["samples"] != rep["samples"]:
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
-    return LockCheck(not msgs, msgs, ver, cert, why)
+    return LockCheck(not msgs, msgs, ver, cert, why, unc)
 
 
 def same_value(recorded: float, value: float, limit: float) -> bool:
@@ -167,7 +169,8 @@ def read_lock(path: str | Path) -> tuple[dict | None, str | None]:
 class LockDecision:
     """What a compile does with the committed lock, and why (recorded in ``build/<spec>/controller.json``)."""
 
-    action: str                       # "keep" (the file is not touched) or "write" (when the fresh verdict allows)
+    action: str                       # "keep" (the file is not touched), "refresh" (the committed design, its
+    #                                   certificate re-derived in this version's format) or "write" (the fresh design)
     reason: str
     changes: list = field(default_factory=list)   # "settling 0.56 -> 0.54 s" lines for a rewritten lock
     regression: str | None = None     # the fresh design is worse than the committed one beyond the margin
@@ -223,12 +226,38 @@ def decide_lock(problem: DesignProblem, committed: dict | None, fresh: dict, fre
                               f"{(f_obj / c_obj - 1) * 100:+.2f} %)")
         else:
             dec.reason += f"; the fresh design is within {LOCK_MARGIN:.0%} ({what})"
+    if dec.action == "keep" and committed.get("certificate_format", 1) < CERTIFICATE_FORMAT:
+        dec.action = "refresh"
+        dec.reason = (f"certificate format {committed.get('certificate_format', 1)} -> {CERTIFICATE_FORMAT}: the "
+                      f"committed design is kept and its certificate re-derived by this version ({dec.reason})")
     elif _finite(c_obj) and not _finite(f_obj):
         dec.regression = f"the fresh design's {problem.objective} is {_num(f_obj)}, the committed {_num(c_obj)}"
     elif _finite(f_obj) and not _finite(c_obj):
         dec.action, dec.reason = "write", f"the fresh design has a finite objective: {what}"
         dec.changes = changed_numbers(committed, fresh, problem.objective)
     return dec
+
+
+def refreshed_certificate(committed: dict, check: LockCheck) -> dict:
+    """The committed certificate in this version's format: its design, hashes, solver report and proofs as
+    committed, every section derived from the design (scenarios, frequency, summary, uncertainty) taken from the
+    re-verification ``check`` made (which passed, so each recorded value is unchanged within the verify tolerance)."""
+    cert = json.loads(json.dumps(committed))
+    ver = check.verification
+    old = cert.setdefault("verification", {})
+    csv = {s["name"]: s.get("csv") for s in old.get("scenarios", [])}
+    old["scenarios"] = [dict(s.to_dict(), csv=csv.get(s.name) or f"{s.name}.csv") for s in ver.scenarios]
+    old["frequency"] = ver.frequency_dict()
+    summary = summary_of(ver)
+    summary["settling_multiple_worst"] = old.get("summary", {}).get("settling_multiple_worst")
+    old["summary"] = summary
+    if check.uncertainty:
+        old["uncertainty"] = check.uncertainty
+    keys = list(cert)
+    cert["certificate_format"] = CERTIFICATE_FORMAT
+    # the field sits where a fresh certificate has it (after synth_version): the file reads like a new one
+    order = keys[:1] + ["certificate_format"] + [k for k in keys[1:] if k != "certificate_format"]
+    return to_plain({k: cert[k] for k in order})
 
 
 def _num(x) -> str:

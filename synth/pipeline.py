@@ -21,7 +21,7 @@ from .diagnosis import (PROOFS, apply_proofs, diagnose_conflicts, entailed, fail
 from .families import get_family
 from .families.base import Tightening
 from .jsonio import dumps, to_plain
-from .lock import LockCheck, LockDecision, check_locked, decide_lock, read_lock, verify_locked
+from .lock import LockCheck, LockDecision, check_locked, decide_lock, read_lock, refreshed_certificate, verify_locked
 from .problem import DesignProblem
 from .report.outputs import CompileResult, write_compiled
 from .spec.load import load_problem
@@ -114,8 +114,9 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
     decision = None
     if lock is not None:
         decision = decide_lock(problem, lock[0], cert, ver, relock, lock[1], unc)
-        if decision.action == "keep":
-            cert, trajectories, messages = _kept(lock[0], decision, cert)
+        if decision.action in ("keep", "refresh"):
+            committed = lock[0] if decision.action == "keep" else refreshed_certificate(lock[0], decision.check)
+            cert, trajectories, messages = _kept(committed, decision, cert)
         cert["lock"] = to_plain(decision.to_dict())
     drawn = None
     if figures:

@@ -255,6 +255,32 @@ def test_a_fresh_design_worse_than_the_lock_is_an_engine_regression_and_the_lock
     assert decide_lock(problem, slow_cert, committed, v_base).action in ("write",)
 
 
+def test_a_lock_of_an_older_certificate_format_keeps_its_design_and_gets_its_derived_sections_anew(small,
+                                                                                                  monkeypatch):
+    """When a version derives more from a design, a valid committed lock is rewritten with the same controller
+    (byte for byte), and the sections derived from it (frequency, scenarios, summary) re-derived."""
+    import synth.lock as lock
+    from synth.spec.load import load_problem
+    from synth.certificate import design_from_certificate
+    from synth.verify.verifier import verify
+    _, d = small
+    committed = json.loads((d / "controllers" / "small-pid.json").read_text())
+    problem = load_problem("tests/data/small-pid.yaml")
+    ver = verify(problem, design_from_certificate(committed, problem))
+    assert lock.decide_lock(problem, committed, committed, ver).action == "keep"
+    monkeypatch.setattr(lock, "CERTIFICATE_FORMAT", committed.get("certificate_format", 1) + 1)
+    old = json.loads(json.dumps(committed))
+    old["verification"]["frequency"].pop("peak_sensitivity_hz")  # a field the older format did not have
+    dec = lock.decide_lock(problem, old, committed, ver)
+    assert dec.action == "refresh" and "format" in dec.reason and dec.regression is None
+    new = lock.refreshed_certificate(old, dec.check)
+    assert new["controller"] == committed["controller"] and new["spec_sha256"] == committed["spec_sha256"]
+    assert new["certificate_format"] == lock.CERTIFICATE_FORMAT and list(new)[1] == "certificate_format"
+    assert new["verification"]["frequency"]["peak_sensitivity_hz"] == pytest.approx(
+        committed["verification"]["frequency"]["peak_sensitivity_hz"], rel=1e-9)
+    assert lock.check_certificate(problem, new).ok  # the refreshed lock is one synth verify accepts
+
+
 def test_no_anti_windup_is_searched_like_any_other_choice_and_every_summary_number_is_computed(tmp_path):
     """pidtune's example PI with ``anti_windup: 0`` (its factor is 1 by choice): the engine finds feasible designs
     (it scores what verification checks) and settles as fast as with the searched anti-windup, since the actuator
