@@ -23,7 +23,7 @@ from .problem import DesignProblem
 from .verify.verifier import Verification
 
 __all__ = ["certificate", "lock_certificate", "design_from_certificate", "controller_entry", "summary_of",
-           "trajectories_of", "BUILD_ONLY", "CERTIFICATE_FORMAT", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
+           "trajectories_of", "BUILD_ONLY", "CERTIFICATE_FORMAT", "box_messages", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
 
 # in build/<spec>/controller.json, never in the lock certificate: they depend on the machine or on this run
 BUILD_ONLY = ("timing", "other_designs", "versions", "lock")
@@ -73,6 +73,13 @@ def summary_of(ver: Verification) -> dict:
             "phase_margin_deg_worst": _worst_phase_margin(ver),
             "gain_crossover_hz": ver.loop.margins.gain_crossover_hz,
             "u_peak_V": max(max(abs(s.metrics["u_max_V"]), abs(s.metrics["u_min_V"])) for s in ver.scenarios)}
+
+
+def box_messages(cert: dict) -> list:
+    """One console line per search-box bound the certificate's design lies on (``solver.box.bounds_hit``)."""
+    box = (cert.get("solver") or {}).get("box") or {}
+    return [f"the design lies on the {h['side']} bound of {h['coordinate']} ({h['bound']:.6g}): {h['note']}"
+            for h in box.get("bounds_hit", [])]
 
 
 def lock_certificate(cert: dict) -> dict:

@@ -69,8 +69,11 @@ def explain(path: str | Path) -> dict:
     cfg = problem.controller
     from .families import get_family
     fam = get_family(cfg.family)
-    names, lo, hi = fam.space(problem)
+    names, lo, hi, kinds = fam.space(problem)
     variables = [_as_given(cfg, n, float(a), float(b)) for n, a, b in zip(names, lo, hi)]
+    for v, (kl, ku) in zip(variables, kinds):
+        if not v["fixed"]:  # which bounds the spec set, which the family chose (and moves out), which are invariants
+            v["bounds"] = {"lower": kl.kind, "upper": ku.kind}
     ctl_line = _where(data, spath, ("controller",))
     ev = BatchEvaluator(problem)
     sc_index = {sc.name: i for i, sc in enumerate(spec.scenarios)}
@@ -134,8 +137,13 @@ def explain_text(x: dict) -> str:
         if "parameter" in v:
             lines.append(f"  {v['parameter']:36s} fixed at {v['value']:.6g}")
         else:
+            kind = {"user": "the spec's", "default": "default, moved out when a design lands on it",
+                    "invariant": "invariant"}
+            b = v.get("bounds")
+            how = "" if b is None else (f"  (bounds: {kind[b['lower']]})" if b["lower"] == b["upper"] else
+                                        f"  (lower: {kind[b['lower']]}; upper: {kind[b['upper']]})")
             lines.append(f"  {v['name']:36s} " + (f"fixed at {v['lower']:.6g}" if v["fixed"]
-                                                 else f"in [{v['lower']:.6g}, {v['upper']:.6g}]"))
+                                                 else f"in [{v['lower']:.6g}, {v['upper']:.6g}]{how}"))
     o = x["objective"]
     lines += ["", f"objective ({o['source']}): {o['definition']}", f"merit: {x['merit']}", "",
               f"terms the search scores ({len(x['terms'])}; each also a check of the verification):"]

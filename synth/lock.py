@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .certificate import CERTIFICATE_FORMAT, design_from_certificate, read_certificate, summary_of
+from .families import get_family
+from .families.base import bounds_hit
 from .diagnosis import apply_proofs, failed_settling, reachability_proofs, settling_proofs, step_bounds, verdict
 from .errors import InputError
 from .jsonio import to_plain
@@ -238,7 +240,7 @@ def decide_lock(problem: DesignProblem, committed: dict | None, fresh: dict, fre
     return dec
 
 
-def refreshed_certificate(committed: dict, check: LockCheck) -> dict:
+def refreshed_certificate(problem: DesignProblem, committed: dict, check: LockCheck) -> dict:
     """The committed certificate in this version's format: its design, hashes, solver report and proofs as
     committed, every section derived from the design (scenarios, frequency, summary, uncertainty) taken from the
     re-verification ``check`` made (which passed, so each recorded value is unchanged within the verify tolerance)."""
@@ -253,6 +255,12 @@ def refreshed_certificate(committed: dict, check: LockCheck) -> dict:
     old["summary"] = summary
     if check.uncertainty:
         old["uncertainty"] = check.uncertainty
+    solver = cert.get("solver") or {}
+    box = solver.get("box")
+    if box and solver.get("x") is not None:  # the bounds the committed design lies on, by this version's box kinds
+        names, _, _, kinds = get_family(problem.controller.family).space(problem)
+        if list(names) == list(box.get("coordinates", [])):
+            box["bounds_hit"] = bounds_hit(names, box["lower"], box["upper"], kinds, solver["x"])
     keys = list(cert)
     cert["certificate_format"] = CERTIFICATE_FORMAT
     # the field sits where a fresh certificate has it (after synth_version): the file reads like a new one

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .certificate import certificate, numerical_versions, trajectories_of, validate_certificate
+from .certificate import box_messages, certificate, numerical_versions, trajectories_of, validate_certificate
 from .diagnosis import (PROOFS, apply_proofs, diagnose_conflicts, entailed, failed_settling, limit_section,
                         load_limit_cache, reachability_proofs, settling_proofs, step_bounds, verdict)
 from .families import get_family
@@ -42,6 +42,7 @@ class SolveOutcome:
     messages: list
     figures: dict | None = None  # PNG bytes by file name, drawn where the solve ran
     lock: LockDecision | None = None  # what to do with the committed lock (None: no lock is kept for this compile)
+    fresh: dict | None = None  # this solve's own certificate (``certificate`` is the committed one when the lock is kept)
 
 
 def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bool = True,
@@ -107,22 +108,24 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
     messages += [f"uncertainty {u['name']}: pass-fraction lower bound {u['fraction_lower_bound']:.4g} below "
                  f"{u['requirement']['limit']:g} ({u['passed_members']}/{u['samples']} members pass)"
                  for u in unc if not u["passed"]]
+    messages += box_messages(cert)
     cert = to_plain(cert)
     cert["versions"] = numerical_versions()
     trajectories = trajectories_of(ver)
     messages = list(dict.fromkeys(messages))
     decision = None
+    fresh = cert
     if lock is not None:
         decision = decide_lock(problem, lock[0], cert, ver, relock, lock[1], unc)
         if decision.action in ("keep", "refresh"):
-            committed = lock[0] if decision.action == "keep" else refreshed_certificate(lock[0], decision.check)
+            committed = lock[0] if decision.action == "keep" else refreshed_certificate(problem, lock[0], decision.check)
             cert, trajectories, messages = _kept(committed, decision, cert)
         cert["lock"] = to_plain(decision.to_dict())
     drawn = None
     if figures:
         from .report.plots import render_plots
         drawn = render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
-    return SolveOutcome(cert, trajectories, messages, drawn, decision)
+    return SolveOutcome(cert, trajectories, messages, drawn, decision, fresh)
 
 
 def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
@@ -132,6 +135,7 @@ def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
     for k in ("timing", "versions"):
         cert[k] = fresh[k]
     messages = decision.check.why + [d["message"] for d in cert.get("diagnosis", []) if d["requirement"] not in PROOFS]
+    messages += box_messages(cert)
     return cert, trajectories_of(decision.check.verification), list(dict.fromkeys(messages))
 
 

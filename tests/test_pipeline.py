@@ -273,7 +273,7 @@ def test_a_lock_of_an_older_certificate_format_keeps_its_design_and_gets_its_der
     old["verification"]["frequency"].pop("peak_sensitivity_hz")  # a field the older format did not have
     dec = lock.decide_lock(problem, old, committed, ver)
     assert dec.action == "refresh" and "format" in dec.reason and dec.regression is None
-    new = lock.refreshed_certificate(old, dec.check)
+    new = lock.refreshed_certificate(problem, old, dec.check)
     assert new["controller"] == committed["controller"] and new["spec_sha256"] == committed["spec_sha256"]
     assert new["certificate_format"] == lock.CERTIFICATE_FORMAT and list(new)[1] == "certificate_format"
     assert new["verification"]["frequency"]["peak_sensitivity_hz"] == pytest.approx(

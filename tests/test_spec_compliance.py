@@ -8,7 +8,7 @@ floating-point number moved by a few units in the last place -- what another mac
 rounding does to a lock: compile must keep each lock byte for byte (it still verifies, and
 the fresh design is within the lock margin of it), the fresh design must be no worse than
 the committed one beyond that margin (an engine regression fails here), and the moved lock
-must pass `synth verify`. One spec per family is also compiled against its lock moved by
+must pass `synth verify`. One spec per family is also decided (the same fresh design) against its lock moved by
 1e-10 relative.
 """
 import json
@@ -18,8 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from synth.lock import LOCK_MARGIN
-from synth.pipeline import compile_spec, verify_locked
+from synth.certificate import design_from_certificate
+from synth.diagnosis import load_limit_cache
+from synth.lock import LOCK_MARGIN, decide_lock, read_lock
+from synth.pipeline import solve_problem, verify_locked, write_compiled
+from synth.spec.load import load_problem
+from synth.verify.verifier import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted((ROOT / "specs").glob("*.yaml"))
@@ -59,13 +63,20 @@ def moved(obj, how: str):
 
 
 def _compile_against_moved_locks(out: Path, stems, how: str) -> dict:
+    """``synth compile`` of each spec against its lock moved ``how`` (compile_spec's steps, the solve kept)."""
     ctl = out / "controllers"
     ctl.mkdir(parents=True)
     for s in stems:
         (ctl / f"{s}.json").write_text(json.dumps(moved(LOCKS[s], how), indent=2) + "\n")
     before = {s: (ctl / f"{s}.json").read_bytes() for s in stems}
-    res = {s: compile_spec(f"specs/{s}.yaml", out / "build", ctl, report=False) for s in stems}
-    return {s: (res[s], before[s], ctl) for s in stems}
+    items = {}
+    for s in stems:
+        path = f"specs/{s}.yaml"
+        problem = load_problem(path)
+        outcome = solve_problem(problem, limit_cache=load_limit_cache(ctl), lock=read_lock(ctl / f"{s}.json"))
+        items[s] = (write_compiled(path, problem, outcome, out / "build", ctl, report=False), before[s], ctl, problem,
+                    outcome.fresh)
+    return items
 
 
 @pytest.fixture(scope="module")
@@ -74,12 +85,23 @@ def fresh(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fresh_rel(tmp_path_factory):
-    return _compile_against_moved_locks(tmp_path_factory.mktemp("compliance-rel"), ONE_PER_FAMILY, "rel")
+def fresh_rel(fresh, tmp_path_factory):
+    """The locks moved by 1e-10 relative, decided against the fresh designs of the ulp compiles (the solve does
+    not depend on the lock; what keeps or replaces it is :func:`synth.lock.decide_lock`)."""
+    ctl = tmp_path_factory.mktemp("compliance-rel") / "controllers"
+    ctl.mkdir()
+    items = {}
+    for s in ONE_PER_FAMILY:
+        _, _, _, problem, fresh_cert = fresh[s]
+        lock = moved(LOCKS[s], "rel")
+        (ctl / f"{s}.json").write_text(json.dumps(lock, indent=2) + "\n")
+        fresh_ver = verify(problem, design_from_certificate(fresh_cert, problem))
+        items[s] = (decide_lock(problem, lock, fresh_cert, fresh_ver), ctl)
+    return items
 
 
 def _kept_and_verified(item, stem):
-    res, before, ctl = item
+    res, before, ctl, _, _ = item
     assert res.ok and res.certificate["verdict"] == LOCKS[stem]["verdict"]
     assert res.lock is not None and res.lock.action == "keep", res.lock and res.lock.reason
     assert not res.lock_written and (ctl / f"{stem}.json").read_bytes() == before
@@ -98,7 +120,10 @@ def test_compile_keeps_a_lock_moved_by_a_few_ulps_and_it_verifies(fresh, stem):
 
 @pytest.mark.parametrize("stem", ONE_PER_FAMILY)
 def test_compile_keeps_a_lock_moved_by_1e_10_and_it_verifies(fresh_rel, stem):
-    _kept_and_verified(fresh_rel[stem], stem)
+    dec, ctl = fresh_rel[stem]
+    assert dec.action == "keep" and dec.regression is None, dec.reason
+    ok, msgs = verify_locked(f"specs/{stem}.yaml", ctl)
+    assert ok, msgs
 
 
 @pytest.mark.parametrize("stem", COMPILED)

@@ -15,13 +15,19 @@ __all__ = ["REGISTRY", "get_family", "controller_entry", "design_from_entry"]
 REGISTRY = {
     "pid": SimpleNamespace(name="pid", config_model=pid.PIDConfig, synthesize=pid.synthesize,
                            reference_design=pid.reference_design,
-                           space=lambda pr: pid.pid_space(pr, pr.controller)[:3]),
+                           space=lambda pr: _box(pid.pid_space(pr, pr.controller))),
     "lqr": SimpleNamespace(name="lqr", config_model=lqr.LQRConfig, synthesize=lqr.synthesize,
                            reference_design=lqr.reference_design, space=lambda pr: lqr.lqr_space(pr, pr.controller)),
     "mpc": SimpleNamespace(name="mpc", config_model=mpc.MPCConfig, synthesize=mpc.synthesize,
                            reference_design=lqr.reference_design, rebuild=mpc.rebuild,
-                           space=lambda pr: mpc.mpc_space(pr.controller)),
+                           space=lambda pr: mpc.mpc_space(pr, pr.controller)),
 }
+
+
+def _box(pid_space) -> tuple:
+    """(names, lower, upper, kinds) of what :func:`synth.families.pid.pid_space` returns."""
+    names, lo, hi, _, _, _, kinds = pid_space
+    return names, lo, hi, kinds
 
 
 def get_family(name: str):

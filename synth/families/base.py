@@ -19,9 +19,80 @@ from ..quantities import Seconds
 from ..sim.closedloop import DiscreteSS
 from ..strict import StrictModel
 
-__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report"]
+__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report", "Bound",
+           "SearchBox", "BOUND_TOL", "MAX_BOX_EXTENSIONS", "bounds_hit", "default_bound", "user_bound", "INVARIANT"]
 
 SAT_FACTOR_MAX = 0.98  # largest saturated-mode factor the engine searches with anti_windup: auto
+BOUND_TOL = 0.01        # a coordinate within this fraction of its box's width of a bound is "on" it
+MAX_BOX_EXTENSIONS = 3  # a default bound is moved out at most this many times (the stated limit)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """What one side of a coordinate's box is: ``default`` (the family chose it from the plant's scales: moved
+    out by ``step`` when a design lands on it, at most :data:`MAX_BOX_EXTENSIONS` times), ``user`` (the spec set
+    it: reported when a design lands on it, never moved) or ``invariant`` (a property the family keeps, such as
+    the saturated-mode factor's cap or a listed horizon: neither moved nor reported)."""
+
+    kind: Literal["default", "user", "invariant"]
+    step: float = 0.0  # one extension, in the coordinate's unit (decades for log10 coordinates)
+
+
+INVARIANT = Bound("invariant")
+
+
+def default_bound(step: float) -> Bound:
+    """A bound the family chose, moved out by ``step`` (coordinate units) when a design lands on it."""
+    return Bound("default", float(step))
+
+
+def user_bound() -> Bound:
+    """A bound the spec set."""
+    return Bound("user")
+
+
+@dataclass
+class SearchBox:
+    """The box the engine finally searched: bounds after every extension, and the record of each extension."""
+
+    names: list
+    lower: np.ndarray
+    upper: np.ndarray
+    kinds: list                                      # (lower Bound, upper Bound) per coordinate
+    extensions: list = field(default_factory=list)   # {"coordinate", "side", "from", "to", "round"} dicts
+
+    def report(self, x) -> dict:
+        """The certificate's record of the box around the design at ``x``: extensions and the bounds it is on."""
+        return {"extensions": list(self.extensions), "extension_limit": MAX_BOX_EXTENSIONS,
+                "bound_tolerance": BOUND_TOL, "bounds_hit": bounds_hit(self.names, self.lower, self.upper, self.kinds,
+                                                                      x, self.extensions)}
+
+
+def _on(x: float, bound: float, width: float) -> bool:
+    return width > 0 and abs(x - bound) <= BOUND_TOL * width
+
+
+def bounds_hit(names, lower, upper, kinds, x, extensions=()) -> list:
+    """The box bounds design point ``x`` lies on (within :data:`BOUND_TOL` of the width): every bound the
+    spec set, and every default bound still hit after its extensions (the limit reached). Invariant caps and
+    fixed coordinates are not box bounds and are never listed."""
+    out = []
+    moved = {}
+    for e in extensions:
+        moved[(e["coordinate"], e["side"])] = moved.get((e["coordinate"], e["side"]), 0) + 1
+    for i, name in enumerate(names):
+        w = float(upper[i] - lower[i])
+        for side, b, kind in (("lower", lower[i], kinds[i][0]), ("upper", upper[i], kinds[i][1])):
+            if kind.kind == "invariant" or not _on(float(x[i]), float(b), w):
+                continue
+            if kind.kind == "user":
+                why = "the spec sets this bound: a wider box may give a better design"
+            else:
+                why = (f"a default bound, moved out {moved.get((name, side), 0)} time(s), the limit "
+                       f"{MAX_BOX_EXTENSIONS}: a wider box (set in the spec) may give a better design")
+            out.append({"coordinate": name, "side": side, "bound": float(b), "value": float(x[i]), "kind": kind.kind,
+                        "note": why})
+    return out
 
 
 @dataclass(frozen=True)
@@ -92,8 +163,13 @@ class EngineOptions(StrictModel):
                                      "step (the local phase and the result use the whole runs); null: whole runs")
 
 
-def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: EngineOptions, starts=(), parts=()):
+def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: EngineOptions, starts=(), parts=(),
+               kinds=None):
     """Search a family's box with the synthesis engine on the exact batch evaluator.
+
+    A design that lands on a default bound (``kinds``; within :data:`BOUND_TOL` of the box's width)
+    is searched again with that bound moved out by its step, from the design found, at most
+    :data:`MAX_BOX_EXTENSIONS` times per bound; the returned box is the final one.
 
     Parameters
     ----------
@@ -109,10 +185,12 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
     parts : sequence of (lower, upper)
         Sub-boxes of structurally different controllers: the local phase also starts from the best
         point found in each of them.
+    kinds : sequence of (Bound, Bound), optional
+        What each coordinate's lower and upper bounds are (default: every bound invariant, never moved).
 
     Returns
     -------
-    (EngineResult, EngineSettings)
+    (EngineResult, EngineSettings, SearchBox)
     """
     from ..search.engine import EngineSettings, SearchSpace, engine_search
     from ..search.evaluate import INFEASIBLE_BASE, BatchEvaluator
@@ -127,13 +205,46 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
     settings = EngineSettings(seed=options.seed, population=options.population, generations=options.generations,
                               local_evaluations=options.local_evaluations, local_starts=options.local_starts,
                               strategy=options.strategy, restarts=options.restarts)
-    space = SearchSpace(tuple(names), np.asarray(lower, float), np.asarray(upper, float), merit, list(starts),
-                        (lambda X: merit(X, screen)) if screen is not None else None, list(parts))
-    return engine_search(space, settings, INFEASIBLE_BASE), settings
+    lower, upper = np.array(lower, float), np.array(upper, float)
+    kinds = list(kinds) if kinds is not None else [(INVARIANT, INVARIANT)] * len(names)
+    box = SearchBox(list(names), lower, upper, kinds)
+    starts, parts = list(starts), list(parts)
+    count = {}
+    for rnd in range(MAX_BOX_EXTENSIONS + 1):
+        space = SearchSpace(tuple(names), box.lower.copy(), box.upper.copy(), merit, starts,
+                            (lambda X: merit(X, screen)) if screen is not None else None, parts)
+        res = engine_search(space, settings, INFEASIBLE_BASE)
+        if rnd == MAX_BOX_EXTENSIONS:
+            break
+        moved = False
+        prev_lo, prev_hi = box.lower.copy(), box.upper.copy()
+        for i, name in enumerate(names):
+            w = float(box.upper[i] - box.lower[i])
+            for side, sign, kind in (("lower", -1.0, kinds[i][0]), ("upper", 1.0, kinds[i][1])):
+                arr = box.lower if side == "lower" else box.upper
+                if kind.kind != "default" or kind.step <= 0 or count.get((i, side), 0) >= MAX_BOX_EXTENSIONS:
+                    continue
+                if _on(float(res.x[i]), float(arr[i]), w):
+                    old = float(arr[i])
+                    arr[i] = old + sign * kind.step
+                    count[(i, side)] = count.get((i, side), 0) + 1
+                    box.extensions.append({"coordinate": name, "side": side, "from": old, "to": float(arr[i]),
+                                           "round": rnd + 1})
+                    moved = True
+        if not moved:
+            break
+        # the next search starts from the design found (and the family's starts), in the wider box; sub-boxes
+        # of structurally different controllers widen with it
+        starts = [res.x.copy()] + starts
+        parts = [(np.where(np.asarray(lo_) == prev_lo, box.lower, lo_), np.where(np.asarray(hi_) == prev_hi, box.upper, hi_))
+                 for lo_, hi_ in parts]
+    return res, settings, box
 
 
-def engine_report(res, settings, names, lower, upper, x, merit, problem, **extra) -> dict:
-    """The certificate's ``solver`` entry for an engine design at point ``x`` (its batch merit ``merit``)."""
+def engine_report(res, settings, box: SearchBox, x, merit, problem, **extra) -> dict:
+    """The certificate's ``solver`` entry for an engine design at point ``x`` (its batch merit ``merit``) found in
+    the final ``box`` (its bounds, extensions and the bounds the design lies on)."""
+    names, lower, upper = box.names, box.lower, box.upper
     from ..search.evaluate import INFEASIBLE_BASE
     feasible = res.merit < INFEASIBLE_BASE
     return {"backend": "engine: differential evolution (scipy) on runs cut after their last step, then a compass "
@@ -148,7 +259,7 @@ def engine_report(res, settings, names, lower, upper, x, merit, problem, **extra
             "settings": {"seed": settings.seed, "population": settings.population, "generations": settings.generations,
                          "local_evaluations": settings.local_evaluations, "local_starts": settings.local_starts},
             "box": {"coordinates": list(names), "lower": np.asarray(lower).tolist(), "upper": np.asarray(upper).tolist(),
-                    **extra},
+                    **box.report(x), **extra},
             "x": np.asarray(x).tolist(), "batch_merit": float(merit),
             "runners_up": [{"merit": m, "x": p.tolist()} for m, p in res.archive_best[1:4]],
             **({"screen_repeated": "no candidate was feasible on the cut runs: the global phase ran again on whole "

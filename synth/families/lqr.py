@@ -37,7 +37,9 @@ from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
 from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
-from .base import SAT_FACTOR_MAX, Design, EngineOptions, Tightening, engine_report, run_engine
+from .base import (INVARIANT, SAT_FACTOR_MAX, Design, EngineOptions, Tightening, default_bound, engine_report,
+                   run_engine, user_bound)
+from .scales import plant_scales
 
 __all__ = ["LQRConfig", "LQRWeights", "lqr_design", "lqr_gains", "lqr_controller", "lqr_space", "lqr_batch",
            "saturated_mode", "synthesize", "synthesize_engine", "reference_design"]
@@ -248,17 +250,35 @@ def saturated_mode(Ac, aw, Cc) -> dict:
 
 
 def lqr_space(problem: DesignProblem, cfg: "LQRConfig"):
-    """The engine's box for the LQR: log10 q, log10 q_i, log10 observer factor, integrator saturated-mode factor."""
-    qr = _fixed_or_range(cfg.weights.q)
-    qir = _fixed_or_range(cfg.weights.q_i) if cfg.weights.structure == "output" else (1.0, 1.0)
+    """The engine's box for the LQR: log10 q, log10 q_i, log10 observer factor, integrator saturated-mode factor.
+
+    Returns ``(names, lower, upper, kinds)``. A weight the spec leaves out gets a default range in
+    the plant's gain scale K0 (output unit per V, :func:`synth.families.scales.plant_scales`): q and
+    q_i weigh the output error and its sum against R = r V^2, so their defaults (1e-4, 1e2) and
+    (1e-6, 1e1) are divided by K0^2 (the committed finger designs, K0 about 0.25 mm/V, lie inside
+    them; a force loop of 1e-3 N/V gets weights near 1e6), and either is moved out two decades at a
+    time when a design lands on it. The observer factor's range is the spec's (fixed at 10 when
+    it sets none); the saturated-mode cap is an invariant.
+    """
+    K, _ = plant_scales(problem)
+    scale = 1.0 / max(abs(K), 1e-150) ** 2
+    w = cfg.weights
+    qr = _fixed_or_range(w.q) if "q" in w.model_fields_set else tuple(v * scale for v in w.q)
+    qir = (_fixed_or_range(w.q_i) if "q_i" in w.model_fields_set else tuple(v * scale for v in w.q_i)) \
+        if w.structure == "output" else (1.0, 1.0)
     fr = _fixed_or_range(cfg.observer_factor) if cfg.observer == "poles" else (10.0, 10.0)
     lo = np.array([math.log10(qr[0]), math.log10(qir[0]), math.log10(fr[0]), 0.0])
     hi = np.array([math.log10(qr[1]), math.log10(qir[1]), math.log10(fr[1]), SAT_FACTOR_MAX])
     names = ["log10 q", "log10 q_i", "log10 observer_factor", "integrator saturated-mode factor"]
+    two_decades = default_bound(2.0)
+    kinds = [(two_decades, two_decades) if "q" not in w.model_fields_set else (user_bound(), user_bound()),
+             (two_decades, two_decades) if "q_i" not in w.model_fields_set else (user_bound(), user_bound()),
+             (user_bound(), user_bound()) if "observer_factor" in cfg.model_fields_set else (INVARIANT, INVARIANT),
+             (INVARIANT, INVARIANT)]
     if isinstance(cfg.anti_windup, float):
         lo[3] = hi[3] = cfg.anti_windup
         names[3] = "Ka"
-    return names, lo, hi
+    return names, lo, hi, kinds
 
 
 def _dare_batch(A, B, Q, R, iters: int = 60):
@@ -372,8 +392,9 @@ def synthesize_engine(problem: DesignProblem, cfg: "LQRConfig") -> Design:
     the saturated-mode matrix must be Schur with no negative real eigenvalue. The best
     candidate comes back with the runners-up as ``alternatives`` for the synthesis stage.
     """
-    names, lo, hi = lqr_space(problem, cfg)
-    res, settings = run_engine(problem, names, lo, hi, lambda X: lqr_batch(problem, cfg, X), cfg.engine)
+    names, lo, hi, kinds = lqr_space(problem, cfg)
+    res, settings, box = run_engine(problem, names, lo, hi, lambda X: lqr_batch(problem, cfg, X), cfg.engine,
+                                    kinds=kinds)
 
     def build(x, merit):
         q = 10 ** x[0]
@@ -381,7 +402,7 @@ def synthesize_engine(problem: DesignProblem, cfg: "LQRConfig") -> Design:
         d0 = lqr_design(problem, q, qi, cfg, factor=10 ** x[2], Ka=0.0)
         Ka = (1.0 - x[3]) / d0.parameters["Ki"] if not isinstance(cfg.anti_windup, float) else float(x[3])
         d = lqr_design(problem, q, qi, cfg, method="engine", factor=10 ** x[2], Ka=Ka)
-        return replace(d, solver=engine_report(res, settings, names, lo, hi, x, merit, problem))
+        return replace(d, solver=engine_report(res, settings, box, x, merit, problem))
 
     designs = [build(res.x, res.merit)] + [build(x, m) for m, x in res.archive_best[1:6] if m < INFEASIBLE_BASE]
     return replace(designs[0], alternatives=tuple(designs[1:]))

@@ -64,7 +64,8 @@ from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
 from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
-from .base import Design, EngineOptions, Tightening, engine_report, run_engine
+from .base import INVARIANT, Design, EngineOptions, Tightening, default_bound, engine_report, run_engine, user_bound
+from .scales import plant_scales
 
 __all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
            "OSQP_RHO_DEFAULT", "OSQP_RHO_GRID", "choose_osqp_rho", "embedded_law_problems", "qp_error_bound"]
@@ -820,9 +821,20 @@ def observer_saturated_mode(cfg: "MPCConfig", G, wd: float | None = None) -> dic
             "saturated_mode_sound": bool(rho < 1.0 and not neg)}
 
 
-def _mpc_space(cfg: "MPCConfig"):
+def _mpc_space(cfg: "MPCConfig", problem: DesignProblem):
+    """The box: horizons, names, lower, upper, the coordinates fixed at a zero weight, and each bound's kind.
+
+    rho weighs the input deviation (V^2) against q on the output error (unit^2): left out of the
+    spec, its default (1e-6, 1e-1) is multiplied by K0^2 (K0 the plant's gain scale, unit per V,
+    :func:`synth.families.scales.plant_scales`) and moved out two decades at a time when a design
+    lands on it. Ranges the spec sets are its own; the horizon list is an invariant.
+    """
     hs = cfg.horizon if isinstance(cfg.horizon, list) else [cfg.horizon]
     w = cfg.weights
+    rho = w.rho
+    if "rho" not in w.model_fields_set:
+        K, _ = plant_scales(problem)
+        rho = tuple(v * K * K for v in rho)
 
     def rng(v, name):
         if isinstance(v, tuple):
@@ -831,25 +843,28 @@ def _mpc_space(cfg: "MPCConfig"):
                                 "lower end, or a number")
             return math.log10(v[0]), math.log10(v[1])
         return (math.log10(v), math.log10(v)) if v > 0 else (-math.inf, -math.inf)
-    qs, rs, ss = rng(w.q, "q"), rng(w.rho, "rho"), rng(w.sigma, "sigma")
+    qs, rs, ss = rng(w.q, "q"), rng(rho, "rho"), rng(w.sigma, "sigma")
     lo = np.array([-0.5, qs[0], rs[0], ss[0]])
     hi = np.array([len(hs) - 0.5, qs[1], rs[1], ss[1]])
     if len(hs) == 1:
         lo[0] = hi[0] = 0.0
     names = ["horizon index", "log10 q", "log10 rho", "log10 sigma"]
+    user = (user_bound(), user_bound())
+    kinds = [(INVARIANT, INVARIANT), user, user if "rho" in w.model_fields_set else (default_bound(2.0),) * 2, user]
     if isinstance(cfg.disturbance_noise, tuple):  # a fifth coordinate only when searched (fixed boxes stay as they were)
         lo = np.append(lo, math.log10(cfg.disturbance_noise[0]))
         hi = np.append(hi, math.log10(cfg.disturbance_noise[1]))
         names.append("log10 disturbance_noise")
+        kinds.append(user)
     fixed_zero = ~np.isfinite(lo)
     lo[fixed_zero] = hi[fixed_zero] = 0.0  # a weight fixed at 0 (sigma: 0): coordinate unused
-    return hs, names, lo, hi, fixed_zero
+    return hs, names, lo, hi, fixed_zero, kinds
 
 
-def mpc_space(cfg: "MPCConfig"):
-    """The engine's box for an MPC: (names, lower, upper)."""
-    _, names, lo, hi, _ = _mpc_space(cfg)
-    return names, lo, hi
+def mpc_space(problem: DesignProblem, cfg: "MPCConfig"):
+    """The engine's box for an MPC: (names, lower, upper, kinds)."""
+    _, names, lo, hi, _, kinds = _mpc_space(cfg, problem)
+    return names, lo, hi, kinds
 
 
 def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
@@ -862,7 +877,7 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
     and the best verified one is the design.
     """
     G = _plant(problem)
-    hs, names, lo, hi, zero = _mpc_space(cfg)
+    hs, names, lo, hi, zero, kinds = _mpc_space(cfg, problem)
     preds = {N: Prediction(G.A, G.B, G.C, N) for N in hs}
 
     searched_wd = len(names) > 4
@@ -884,7 +899,7 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
         arrays = [np.stack([p[c] for p in parts]) for c in range(7)]
         return ControllerBatch(*arrays), np.zeros(len(X))
 
-    res, settings = run_engine(problem, names, lo, hi, batch_of, cfg.engine)
+    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, kinds=kinds)
     designs, seen = [], []
     for m_, x_ in [(res.merit, res.x)] + list(res.archive_best[1:]):
         if len(designs) >= cfg.finalists:
@@ -900,7 +915,7 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
         d = mpc_design(problem, cfg, hs[int(k)], float(q), float(rho), float(sg), float(wd), osqp_rho=orho,
                        rho_choice=rec)
         sat = observer_saturated_mode(cfg, G, float(wd))
-        solver = engine_report(res, settings, names, lo, hi, x_, m_, problem,
+        solver = engine_report(res, settings, box, x_, m_, problem,
                                screening="unconstrained law with the voltage clipped, in the kernel")
         designs.append(Design(d.family, dict(d.parameters, **sat), d.controller, d.anti_windup, d.num, d.den, solver,
                               "engine", runner=d.runner))

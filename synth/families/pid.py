@@ -38,7 +38,9 @@ from ..sim.closedloop import DiscreteSS
 from ..quantities import Seconds
 from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
-from .base import SAT_FACTOR_MAX, Design, EngineOptions, Tightening, engine_report, run_engine
+from .scales import dominant_time_constant as _dominant_time_constant, plant_scales as _scales
+from .base import (INVARIANT, SAT_FACTOR_MAX, Design, EngineOptions, Tightening, default_bound, engine_report,
+                   run_engine, user_bound)
 
 __all__ = ["PIDConfig", "pid_tf", "pid_realization", "synthesize", "reference_design", "scale_to_phase_margin",
            "pid_batch", "pid_space", "synthesize_engine", "saturated_mode_factor"]
@@ -110,7 +112,8 @@ class SetpointWeights(StrictModel):
 class PIDConfig(StrictModel):
     """The ``controller:`` block of a PID spec.
 
-    ``derivative_filter``: a time (fixed) or ``{min, max}`` (searched; default 1 ms to 1 s).
+    ``derivative_filter``: a time (fixed) or ``{min, max}`` (searched; by default from min(1 ms, Ts/4)
+    to max(1 s, the plant's time scale), moved out when a design lands on a bound: :func:`pid_space`).
     ``anti_windup``: ``auto`` (default: the saturated-mode factor 1 - Ts Ka Kc Ki is searched
     in [0, 0.98]), a fixed Ka, or ``{min, max}`` (Ka searched); in every case the engine keeps
     the factor in [0, 1), so the integrator rests on the limit instead of over-correcting.
@@ -257,14 +260,6 @@ def scale_to_phase_margin(problem: DesignProblem, num, den, pm_req: float) -> fl
         else:
             hi = mid
     return float(math.exp(lo))
-
-
-def _dominant_time_constant(problem) -> float:
-    poles = problem.plant.poles()
-    real = [abs(p.real) for p in poles if abs(p.imag) < 1e-9 and 0 < p.real < 1]
-    if not real:
-        return 1.0
-    return -problem.Ts / math.log(max(real))
 
 
 def _parametrisation(problem: DesignProblem, cfg: PIDConfig, Ka_fixed: float | None):
@@ -456,86 +451,6 @@ def pid_batch(Kp, Ki, Kd, T, Ka, Ts, form="zoh", b=1.0, c=1.0):
     return ControllerBatch(A, Br, By, C, Kp * b + Kd * g * c, -D, Baw, PIDResponse(Kp, Ki, Kd, a, g, Ts))
 
 
-def _scales(problem):
-    """Gain scale K0 (sign included) and time scale tau of the nominal plant, for the search box.
-
-    A stable plant: its DC gain and dominant time constant. An integrating or unstable plant
-    has no useful DC gain (infinite, or of the sign that destabilises): the scales come from
-    its stabilising set of proportional gains instead (:func:`stabilising_p_gains`): K0 = 1/Ku
-    with Ku the set's upper end (the ultimate gain of Ziegler and Nichols) and tau = 1/(2 pi f_u)
-    with f_u the crossover frequency of Ku G (the ultimate frequency); when no proportional
-    gain stabilises it, from the frequency where the plant's phase reaches -180 deg (the sign
-    of its high-frequency gain).
-    """
-    plant = problem.plant
-    if plant.open_loop == "stable":
-        return plant.dc_gain, max(_dominant_time_constant(problem), problem.Ts)
-    Ts = problem.Ts
-    ks = stabilising_p_gains(plant.num, plant.den)
-    f = np.logspace(-5, 0, 2000) * 0.5 / Ts
-    Gz = np.abs(np.polyval(plant.num, np.exp(2j * np.pi * f * Ts)) / np.polyval(plant.den, np.exp(2j * np.pi * f * Ts)))
-    if ks is not None:
-        k = ks[1]
-        i = int(np.argmin(np.abs(np.log(np.abs(k) * Gz))))  # crossover of the loop Ku G
-        return 1.0 / k, max(1.0 / (2 * np.pi * f[i]), Ts)
-    ph = np.unwrap(np.angle(np.polyval(plant.num, np.exp(2j * np.pi * f * Ts))
-                            / np.polyval(plant.den, np.exp(2j * np.pi * f * Ts))))
-    i = int(np.argmax(ph - ph[0] <= -np.pi)) if np.any(ph - ph[0] <= -np.pi) else f.size // 2
-    lead = np.trim_zeros(np.asarray(plant.num, float), "f")[0] / plant.den[0]
-    return math.copysign(float(Gz[i]), lead), max(1.0 / (2 * np.pi * f[i]), Ts)
-
-
-def stabilising_p_gains(num, den, decades: float = 8.0, points: int = 801):
-    """The widest interval of proportional gains k for which u = k (r - y) stabilises num/den, or None.
-
-    Scanned on a logarithmic grid of ``points`` values per sign over +/- ``decades`` decades
-    around max|den| / max|num|; the characteristic polynomial den + k num must have every
-    root strictly inside the unit circle. The ends of the longest stabilising run are then
-    refined by bisection (to 1e-6 relative), staying on the stabilising side. Returns
-    (k_low, k_high) of one sign.
-    """
-    num = np.asarray(num, float)
-    den = np.asarray(den, float)
-    nn = np.concatenate([np.zeros(len(den) - len(num)), num])
-    scale = 1.0 / max(np.max(np.abs(num)), 1e-300) * np.max(np.abs(den))
-
-    def stable(kk):
-        return np.max(np.abs(np.roots(den + kk * nn))) < 1.0 - 1e-9
-
-    def edge(inside, outside):
-        for _ in range(60):  # geometric bisection between a stabilising and a destabilising gain
-            mid = math.copysign(math.sqrt(inside * outside), inside)
-            if stable(mid):
-                inside = mid
-            else:
-                outside = mid
-            if abs(outside / inside - 1.0) < 1e-6:
-                break
-        return inside
-
-    best = None
-    for sign in (1.0, -1.0):
-        k = sign * scale * np.logspace(-decades, decades, points)
-        ok = np.array([stable(kk) for kk in k])
-        if not ok.any():
-            continue
-        # the longest run of stabilising grid points
-        idx = np.flatnonzero(ok)
-        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-        run = max(runs, key=len)
-        cand = (float(k[run[0]]), float(k[run[-1]]), len(run))
-        if best is None or cand[2] > best[2]:
-            best = cand + (run[0], run[-1], k)
-    if best is None:
-        return None
-    lo, hi, _, i0, i1, k = best
-    if i0 > 0:
-        lo = edge(lo, float(k[i0 - 1]))
-    if i1 < k.size - 1:
-        hi = edge(hi, float(k[i1 + 1]))
-    return lo, hi
-
-
 def pid_space(problem: DesignProblem, cfg: PIDConfig):
     """The engine's box for a PID, and the map from its coordinates to gains.
 
@@ -552,23 +467,37 @@ def pid_space(problem: DesignProblem, cfg: PIDConfig):
     sw = cfg.setpoint_weights
     bw = sw.b if isinstance(sw.b, tuple) else (sw.b, sw.b)
     cw = sw.c if isinstance(sw.c, tuple) else (sw.c, sw.c)
-    lo = np.array([-3.0, -3.0, -math.asinh(1e3), math.log10(0.001), 0.0, bw[0], cw[0]])
-    hi = np.array([2.0, 3.0, math.asinh(1e3), math.log10(1.0), SAT_FACTOR_MAX, bw[1], cw[1]])
+    # the default filter range fits the plant: from a quarter sample (or 1 ms) to its time scale (or 1 s)
+    t_lo, t_hi = min(1e-3, Ts / 4), max(1.0, tau)
+    lo = np.array([-3.0, -3.0, -math.asinh(1e3), math.log10(t_lo), 0.0, bw[0], cw[0]])
+    hi = np.array([2.0, 3.0, math.asinh(1e3), math.log10(t_hi), SAT_FACTOR_MAX, bw[1], cw[1]])
     names = ["log10 |Kp| K0", "log10 |Ki| K0 tau", "asinh(Kd K0 / (1e-3 tau))", "log10 T/s", "saturated-mode factor",
              "setpoint weight b", "setpoint weight c"]
+    # what each bound is: the gains' and the filter's are the family's defaults (moved out, two decades of a gain
+    # or one of the filter at a time, when a design lands on them), unless the spec sets them; the saturated-mode
+    # factor's [0, 0.98] is an invariant, the setpoint weights' range the spec's
+    two_decades = default_bound(2.0)
+    kinds = [(two_decades, two_decades), (two_decades, two_decades),
+             (default_bound(math.log(100.0)), default_bound(math.log(100.0))),
+             (default_bound(1.0), default_bound(1.0)), (INVARIANT, INVARIANT),
+             (user_bound(), user_bound()), (user_bound(), user_bound())]
     gb = cfg.gains
     if gb.Kp is not None:
         lo[0], hi[0] = sorted(math.log10(max(abs(v) * K0, 1e-300)) for v in gb.Kp)
+        kinds[0] = (user_bound(), user_bound())
     if gb.Ki is not None:
         lo[1], hi[1] = sorted(math.log10(max(abs(v) * K0 * tau, 1e-300)) for v in gb.Ki)
+        kinds[1] = (user_bound(), user_bound())
     if gb.Kd is not None:
         lo[2], hi[2] = (math.asinh(v / kd_unit) for v in gb.Kd)
+        kinds[2] = (user_bound(), user_bound())
     if not cfg.derivative:
         lo[2] = hi[2] = 0.0
     if isinstance(cfg.derivative_filter, float):
         lo[3] = hi[3] = math.log10(cfg.derivative_filter)
-    else:
+    elif "derivative_filter" in cfg.model_fields_set:
         lo[3], hi[3] = math.log10(cfg.derivative_filter.min), math.log10(cfg.derivative_filter.max)
+        kinds[3] = (user_bound(), user_bound())
     if cfg.form == "tustin" or not cfg.derivative:
         hi[3] = lo[3]  # the filter does not enter: (5-1) differentiates by Tustin, or there is no D term
     ka_mode = "factor"
@@ -580,6 +509,7 @@ def pid_space(problem: DesignProblem, cfg: PIDConfig):
         ka_mode = "range"
         lo[4], hi[4] = cfg.anti_windup.min, cfg.anti_windup.max
         names[4] = "Ka"
+        kinds[4] = (user_bound(), user_bound())
 
     def gains(X):
         X = np.atleast_2d(X)
@@ -607,7 +537,7 @@ def pid_space(problem: DesignProblem, cfg: PIDConfig):
         x = np.array([math.log10(tau / tc), math.log10(tau / tc), 0.0, 0.5 * (lo[3] + hi[3]), 0.5 * (lo[4] + hi[4]),
                       0.5 * (lo[5] + hi[5]), 0.5 * (lo[6] + hi[6])])
         starts.append(np.clip(x, lo, hi))
-    return names, lo, hi, gains, starts, ka_mode
+    return names, lo, hi, gains, starts, ka_mode, kinds
 
 
 def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
@@ -620,7 +550,7 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
     the certificate records the box, the budgets, the seed and the evaluation counts.
     """
     Ts = problem.Ts
-    names, lo, hi, gains, starts, ka_mode = pid_space(problem, cfg)
+    names, lo, hi, gains, starts, ka_mode, kinds = pid_space(problem, cfg)
 
     def batch_of(X):
         Kp, Ki, Kd, T, Ka, b, c = gains(X)
@@ -640,12 +570,12 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
         a_hi, b_lo = hi.copy(), lo.copy()
         a_hi[2], b_lo[2] = 0.0, 0.0
         parts = [(lo, a_hi), (b_lo, hi)]
-    res, settings = run_engine(problem, names, lo, hi, batch_of, cfg.engine, starts, parts)
+    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, starts, parts, kinds)
     designs = []
     K0, tau = _scales(problem)
     for merit, x in [(res.merit, res.x)] + [(m, x) for m, x in res.archive_best[1:6] if m < INFEASIBLE_BASE]:
         Kp, Ki, Kd, T, Ka, b, c = (float(v[0]) for v in gains(x[None, :]))
-        solver = engine_report(res, settings, names, lo, hi, x, merit, problem, K0=K0, tau_s=tau, Ts=Ts,
+        solver = engine_report(res, settings, box, x, merit, problem, K0=K0, tau_s=tau, Ts=Ts,
                                anti_windup=ka_mode, form=cfg.form)
         designs.append(_design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, T, solver, "engine", b, c))
     # the synthesis stage verifies them exactly in this order and keeps the first that passes

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from synth.errors import PlantError
-from synth.families.pid import stabilising_p_gains
+from synth.families.scales import stabilising_p_gains
 from synth.plant.library import load_plant
 from synth.plant.uncertainty import corner_plants, low_frequency_gain, perturbed_plants
 

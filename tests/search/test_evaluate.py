@@ -21,7 +21,7 @@ def problem():
 
 def _candidates(problem, n=12, seed=0):
     cfg = PIDConfig(family="pid")
-    names, lo, hi, gains, starts, mode = pid_space(problem, cfg)
+    names, lo, hi, gains, starts, mode, _ = pid_space(problem, cfg)
     rng = np.random.default_rng(seed)
     X = np.vstack([np.array(starts), lo + (hi - lo) * rng.random((n, lo.size))])
     return gains(X)[:5]
