@@ -78,11 +78,14 @@ def explain(path: str | Path) -> dict:
     ev = BatchEvaluator(problem)
     sc_index = {sc.name: i for i, sc in enumerate(spec.scenarios)}
     terms = []
+    amp = problem.amplitude
     for c in ev.columns:
         req = BY_NAME[c.name]
         line = None
-        if c.scenario is not None and req.field:
-            i = sc_index[c.scenario]
+        # an amplitude check (synth.amplitude) is judged by its source scenario's lines
+        scn = amp.source if amp is not None and c.scenario in amp.names else c.scenario
+        if scn is not None and req.field:
+            i = sc_index[scn]
             over = spec.scenarios[i].requirements
             if over is not None and getattr(over, req.field, None) is not None:
                 line = _where(data, spath, ("scenarios", i, "requirements", req.field))
@@ -93,10 +96,14 @@ def explain(path: str | Path) -> dict:
         else:  # stability: no spec line asks for it, every design is held to it
             line = f"{spath} (always)"
         step = None
-        if c.scenario is not None and c.step is not None:
-            w = problem.scenarios[sc_index[c.scenario]].windows[c.step]
+        if scn is not None and c.step is not None:
+            w = problem.scenarios[sc_index[scn]].windows[c.step]
             step = {"index": c.step, "from": w.start, "to": w.value,
-                    "at": _where(data, spath, ("scenarios", sc_index[c.scenario], "reference"))}
+                    "at": _where(data, spath, ("scenarios", sc_index[scn], "reference"))}
+            if scn != c.scenario:
+                step["amplitude_check"] = ("the same step at the design's linear range" if c.scenario.endswith(
+                    "~linear") else f"the same step scaled to {c.scenario.split('~')[1].split('x')[0]} x the design's "
+                    "linear range (at most its own size and the reachable levels)")
         terms.append({"plant": ev.plants[c.plant].name, "scenario": c.scenario, "step": step, "requirement": c.name,
                       "kind": c.kind, "limit": float(c.limit),
                       "unit": problem.plant.output_unit if req.unit == "output" else req.unit, "label": req.label,
@@ -106,6 +113,12 @@ def explain(path: str | Path) -> dict:
          "definition": "the closed loop simulated with true saturation and back-calculation; STEPSPECS metrics; "
                        "stability from the full closed-loop realisation; margins over every crossover on a grid "
                        "that follows the plant's and the controller's roots", "source": spath},
+        {"check": "amplitude checks", "definition": (
+            f"every step requirement also on {amp.source} at the design's linear range and at "
+            f"{', '.join(f'{m:g}' for m in amp.multiples)} x it (synth.amplitude)" if amp is not None else
+            "off" + (f": {spec.amplitude_checks.reason}" if not spec.amplitude_checks.check else
+                     " (no scenario step is judged by a step requirement, or the actuator range excludes 0 V)")),
+         "source": _where(data, spath, ("amplitude_checks",)) if "amplitude_checks" in (data or {}) else spath},
         {"check": "physical limit on settling", "definition": "LP + bisection per step (design-independent, cached); "
                   "a proof when settling by the requirement is impossible",
          "source": _where(data, spath, ("requirements", "settling_time_max"))

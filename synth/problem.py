@@ -56,6 +56,8 @@ class ScenarioData:
     windows: tuple
     requirements: ResolvedRequirements
     events: tuple
+    # an amplitude check (synth.amplitude): source scenario, multiple of the linear range, scales; None otherwise
+    amplitude: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class DesignProblem:
     # from an unreachable level, (scenario, plant, step): set by the pipeline from synth.diagnosis before synthesis
     excused: frozenset = frozenset()
     unreachable_steps: frozenset = frozenset()
+    amplitude: object = None    # synth.amplitude.AmplitudeLadder: the amplitude checks (None: off, or nothing to check)
 
     @property
     def Ts(self) -> float:

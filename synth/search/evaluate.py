@@ -29,11 +29,12 @@ objective.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
 
+from ..amplitude import derived_name, linear_range_scale, reach_scale, rung_scale, step_only
 from ..analysis.margins import frequency_grid
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
@@ -210,6 +211,7 @@ class _Scenario:
     size: np.ndarray
     first: int
     req: object
+    rung: float | None = None  # an amplitude check: its multiple of the linear range (1: the linear rung)
 
 
 class BatchEvaluator:
@@ -268,6 +270,18 @@ class BatchEvaluator:
                 np.array([min(w.k1, N) - k_start for w in ws], np.int64),
                 np.array([w.start for w in ws], float), np.array([w.size for w in ws], float), first - k_start,
                 sc.requirements))
+        # the amplitude checks (synth.amplitude): copies of the source scenario without noise, judged on its step
+        # requirements; each run with the voltage limits divided by the rung's scale of its loop (homogeneity)
+        self.reach = None
+        lad = problem.amplitude
+        if lad is not None:
+            src = next(s for s in self.scenarios if s.name == lad.source)
+            spec_src = next(s for s in problem.scenarios if s.name == lad.source)
+            for c in (None,) + tuple(lad.multiples):
+                self.scenarios.append(replace(src, name=derived_name(lad.source, c), w=np.zeros_like(src.w),
+                                              req=step_only(src.req), rung=1.0 if c is None else float(c)))
+            self.reach = np.array([reach_scale(p.dc_gain, spec_src.r, spec_src.disturbance, problem.u_min,
+                                               problem.u_max) for p in self.plants])
         self._grids = {}
         self._plants_cache = {}
         self.columns = self._columns()
@@ -349,8 +363,16 @@ class BatchEvaluator:
         # (M, B): algebraic loop without a solution (none with dead time: the feedthrough acts on u_{k-N})
         ill = ((1.0 - batch.Dy[None, :] * self.PD[:, None]) <= 0) & (self.PN[:, None] == 0)
         loops = self._loops(batch)
+        s_lin = None
         for sc in self.scenarios:
-            y, u, uc = self._simulate(loops, sc)  # (M*B, N), plant-major
+            if sc.rung is None:
+                y, u, uc = self._simulate(loops, sc)  # (M*B, N), plant-major
+            else:
+                if s_lin is None:  # the source's linear run, once: every loop's linear range
+                    inf = np.full(M * B, np.inf)
+                    s_lin = linear_range_scale(self._simulate(loops, sc, (-inf, inf))[2], pr.u_min, pr.u_max)
+                scale = rung_scale(sc.rung, s_lin, np.repeat(self.reach, B))
+                y, u, uc = self._simulate(loops, sc, (pr.u_min / scale, pr.u_max / scale))
             finite = np.all(np.isfinite(y), axis=1) & ~ill.reshape(-1)
             s = sc.req
             if sc.k0.size and s.step_metrics:
@@ -380,7 +402,7 @@ class BatchEvaluator:
                 st = (np.sum(at_limit(u, pr.u_min, pr.u_max), axis=1) * self.Ts).reshape(M, B)
                 for i in range(M):
                     V[:, col_index[(i, sc.name, None, "saturated_time")]] = np.where(fin[i], st[i], np.inf)
-            if pr.objective != "fastest_settling":
+            if pr.objective != "fastest_settling" and sc.rung is None:  # integral objectives: the spec's scenarios
                 other = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
         viol = np.zeros(B)
         for k, c in enumerate(self.columns):
@@ -415,9 +437,12 @@ class BatchEvaluator:
                np.tile(np.asarray(batch.Dy, float), M), til(batch.Baw))
         return self._plants_cache["arrays"], ctl
 
-    def _simulate(self, loops, sc: _Scenario):
-        """Every (plant, controller) loop of one scenario: rows plant-major (row = plant * B + candidate)."""
+    def _simulate(self, loops, sc: _Scenario, limits=None):
+        """Every (plant, controller) loop of one scenario: rows plant-major (row = plant * B + candidate);
+        ``limits``: (umin, umax) per row instead of the actuator's."""
         (PA, PB, PC, PD, umin, umax, PN), (A, Br, By, C, Dr, Dy, Baw) = loops
+        if limits is not None:
+            umin, umax = (np.ascontiguousarray(np.asarray(v, float)) for v in limits)
         return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..amplitude import AmplitudeLadder, choose_source
 from ..errors import InputError, PlantError, SpecError
 from ..plant.library import load_plant
 from ..project import find_root, plant_folders
@@ -167,6 +168,11 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
                                       noise_seed=sc.noise_seed, windows=tuple(wins), requirements=rq,
                                       events=tuple(evs)))
     uncertainty, design_members = _uncertainty(spec, data, spath, plants)
+    amp = spec.amplitude_checks
+    source = choose_source(scenarios) if amp.check else None
+    # an actuator range that excludes 0 V has no unsaturated step around the scenarios' levels: no ladder to draw
+    ladder = AmplitudeLadder(source, tuple(amp.multiples)) if source is not None and spec.actuator.min < 0 < \
+        spec.actuator.max else None
     raw = Path(path).read_bytes()
     assumed = [p.name for p in plants if p.output_unit_assumed]
     unit_assumption = _unit_assumption(spec, assumed, unit) if assumed else None
@@ -176,7 +182,7 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         objective=spec.objective, controller=spec.controller, compare_with=spec.compare_with,
         expect_infeasible=tuple(spec.expect_infeasible),
         plants=tuple(plants), design_members=tuple(design_members), uncertainty=tuple(uncertainty),
-        unit_assumption=unit_assumption,
+        unit_assumption=unit_assumption, amplitude=ladder,
     )
 
 

@@ -13,7 +13,7 @@ from pydantic import Field, field_validator, model_validator
 from ..quantities import Decibels, Degrees, Hertz, OutputQuantity, Percent, Seconds, Volts
 from ..strict import StrictModel
 
-__all__ = ["Spec", "Actuator", "Requirements", "Scenario", "ReferenceEvent", "ReferenceController",
+__all__ = ["Spec", "AmplitudeChecks", "Actuator", "Requirements", "Scenario", "ReferenceEvent", "ReferenceController",
            "UncertaintySet", "family_union"]
 
 
@@ -258,6 +258,28 @@ class UncertaintySet(StrictModel):
         return f"{self.of + '-' if self.of else ''}{what}"
 
 
+class AmplitudeChecks(StrictModel):
+    """Step requirements at every amplitude (:mod:`synth.amplitude`): on by default; off only with a reason.
+
+    ``multiples``: the rungs of the ladder as multiples of the design's linear range (each above 1).
+    """
+
+    check: bool = True
+    reason: str | None = Field(default=None, min_length=10, max_length=500)
+    multiples: list[float] = Field(default=[1.2, 2.0, 4.0], min_length=1, max_length=6)
+
+    @model_validator(mode="after")
+    def _why(self):
+        if not self.check and not self.reason:
+            raise ValueError("amplitude checks are turned off only with a reason: write why the requirements need "
+                             "not hold at other step sizes (reason: ...)")
+        if any(not (1 < m <= 100) for m in self.multiples):
+            raise ValueError("each multiple of the linear range must be above 1 (and at most 100)")
+        if sorted(set(self.multiples)) != list(self.multiples):
+            raise ValueError("multiples must be distinct and ascending")
+        return self
+
+
 Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort"]
 
 
@@ -288,6 +310,7 @@ class Spec(StrictModel):
     requirements: Requirements
     scenarios: list[Scenario] = Field(min_length=1, max_length=100)
     objective: Objective = "fastest_settling"
+    amplitude_checks: AmplitudeChecks = AmplitudeChecks()
     compare_with: ReferenceController | None = None
     expect_infeasible: list[Literal["steady_state_reachability", "settling_time_physical_limit"]] = Field(
         default_factory=list, max_length=2,

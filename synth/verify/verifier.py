@@ -20,6 +20,7 @@ from ..jsonio import to_plain
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
 from ..sim.closedloop import at_limit, closed_loop_matrices, simulate
+from .amplitude import amplitude_scenarios
 
 __all__ = ["RequirementResult", "ScenarioResult", "Verification", "verify", "simulate_scenario", "requirement_check",
            "passes_unexcused", "objective_value"]
@@ -169,7 +170,8 @@ def passes_unexcused(problem: DesignProblem, ver: Verification) -> bool:
 def objective_value(problem: DesignProblem, ver: Verification) -> float:
     """The spec's objective, evaluated on a verified design by the definitions the engine minimises.
 
-    ``fastest_settling``: the worst settling time (s) over every step that no proof excuses;
+    ``fastest_settling``: the worst settling time (s) over every step that no proof excuses (the amplitude
+    checks' steps included: they are requirements like the others);
     ``effort``: the largest applied |u| (V); ``iae``, ``itae``, ``ise``: the integral of |e|,
     t |e| or e^2 from each scenario's first reference event, summed over scenarios (the
     engine's ``_accumulate``). A run that diverged gives ``inf``.
@@ -181,12 +183,14 @@ def objective_value(problem: DesignProblem, ver: Verification) -> float:
             vals = [st["settling_time_s"] for s in ver.scenarios for st in s.metrics["steps"]]
             vals = [math.inf if isinstance(v, str) else float(v) for v in vals]
         return float(max(vals)) if vals else math.nan
-    if problem.objective == "effort":
-        return float(max(np.max(np.abs(s.u)) for s in ver.scenarios))
+    if problem.objective == "effort":  # the spec's own scenarios (the amplitude checks are scaled copies of one)
+        return float(max(np.max(np.abs(s.u)) for s in ver.scenarios if "amplitude" not in s.metrics))
     spec_of = {sc.name: sc for sc in problem.scenarios}
     total = 0.0
     for s in ver.scenarios:
-        sc = spec_of[s.name.split("@")[0]]
+        sc = spec_of.get(s.name.split("@")[0])
+        if sc is None:  # an amplitude check: the integral objectives are the spec's own scenarios'
+            continue
         first = int(np.searchsorted(s.t, min(ev.at_s for ev in sc.events) - 1e-9))
         e = s.r[first:] - s.y[first:]
         tt = s.t[first:] - s.t[first]
@@ -280,7 +284,8 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
                                       "%", "max", None,
                                       "|1 - T(1)| of the closed loop from r to y (zero up to rounding: 1e-6 %)"))
     results = []
-    for sc in problem.scenarios:
+    # the spec's scenarios, then the amplitude checks of the design (synth.amplitude): judged the same way
+    for sc in tuple(problem.scenarios) + tuple(amplitude_scenarios(problem, design)):
         tr = simulate_scenario(problem, design, sc)
         timing = {}
         rq = sc.requirements
@@ -290,6 +295,8 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
         metrics = {"steps": [], "u_max_V": float(np.max(tr.u)), "u_min_V": float(np.min(tr.u)),
                    "u_cmd_peak_V": float(np.max(np.abs(tr.u_cmd))),
                    "saturated_fraction": float(np.mean(sat)), "saturated_time_s": float(np.sum(sat)) * problem.Ts}
+        if sc.amplitude is not None:
+            metrics["amplitude"] = dict(sc.amplitude)
         first = int(np.searchsorted(sc.t, min(ev.at_s for ev in sc.events) - 1e-9))
         err = sc.r[first:] - tr.y[first:]
         metrics["tracking_error_max"] = float(np.max(np.abs(err)))
