@@ -108,6 +108,9 @@ def certificate(problem: DesignProblem, design: Design | None, ver: Verification
             "like those of the scenarios) and no claim is made beyond them")
     if problem.unit_assumption is not None:
         cert["output_unit_assumption"] = problem.unit_assumption
+    if problem.computation_delay_samples:
+        # the spec's computation delay: already in every plant's model as input dead time (plants[].den)
+        cert["computation_delay_samples"] = problem.computation_delay_samples
     timing = {}
     if design is not None:
         cert["controller"] = controller_entry(problem, design)
@@ -310,6 +313,8 @@ class Certificate(_Model):
     objective: str
     stability_scope: str | None = None
     output_unit_assumption: dict[str, Any] | None = None
+    computation_delay_samples: int | None = Field(default=None, ge=1, description="samples from measuring y_k to "
+                                                  "applying u_k, included in every plant's num/den as z^-N")
     controller: ControllerEntry | None = None
     method: str | None = None
     verification: VerificationEntry | None = None

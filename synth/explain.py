@@ -23,6 +23,7 @@ _OBJECTIVES = {
     "iae": "minimise the sum over scenarios of the integral of |r - y|",
     "ise": "minimise the sum over scenarios of the integral of (r - y)^2",
     "effort": "minimise the largest |u| over every scenario (V)",
+    "load_iae": "minimise the worst integral of |r - y| after a load event, over every scenario and plant",
 }
 
 

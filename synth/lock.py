@@ -74,6 +74,9 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
         if locked.get(p.name) != p.sha256:
             msgs.append(f"plant {p.name} ({p.path}) changed since the lock was written (or was not part of it): "
                         "recompile")
+    if (cert.get("computation_delay_samples") or 0) != problem.computation_delay_samples:
+        msgs.append(f"{lock} records a computation delay of {cert.get('computation_delay_samples') or 0} samples, the "
+                    f"spec {problem.computation_delay_samples}: recompile")
     if msgs:
         return LockCheck(False, msgs, None, cert)
     entry = cert.get("controller") or {}

@@ -36,6 +36,11 @@ class ResolvedRequirements:
     tracking_error_max: float | None = None
     commanded_voltage_max: float | None = None
     saturated_time_max: float | None = None
+    input_noise_rms_max: float | None = None  # V
+    peak_error_max: float | None = None       # output unit
+    iae_max: float | None = None              # output unit x s
+    recovery_time_max: float | None = None    # s
+    recovery_band: float | None = None        # output unit
     step_metrics: bool = True
 
     def replace(self, **kw) -> "ResolvedRequirements":
@@ -56,6 +61,9 @@ class ScenarioData:
     windows: tuple
     requirements: ResolvedRequirements
     events: tuple
+    load: np.ndarray | None = None  # V at the plant's input per sample (None: no load events)
+    load_events: tuple = ()         # (at s, value V) per load event, in time order
+    load_windows: tuple = ()        # synth.analysis.load.LoadWindow per load event: the samples it is judged on
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,7 @@ class DesignProblem:
     # from an unreachable level, (scenario, plant, step): set by the pipeline from synth.diagnosis before synthesis
     excused: frozenset = frozenset()
     unreachable_steps: frozenset = frozenset()
+    computation_delay_samples: int = 0  # samples from measuring y_k to applying u_k: already in every plant's model
 
     @property
     def Ts(self) -> float:

@@ -30,7 +30,12 @@ Definitions (the README's):
   frequency when |L| stays at or above 1 up to it): a loop that crosses over above the band the
   model was identified in relies on dynamics nobody measured;
 * ``zero_steady_state_error``: |1 - T(1)| * 100 <= 1e-6 % (the exact DC gain of the loop);
-* ``qp_failures``: QP solves of an MPC that did not return "solved".
+* ``qp_failures``: QP solves of an MPC that did not return "solved";
+* ``input_noise_rms``: the rms voltage the sensor noise causes, noise_std * ||C S||_2 (the H2 norm of
+  the linear loop from the measurement noise to the controller's output, :mod:`synth.analysis.noise`);
+* ``peak_error``, ``iae``, ``recovery_time``: after each load event (a voltage step at the plant's input)
+  until the next event of the scenario or its end: max |r - y|, the integral of |r - y| dt, and the time
+  until |r - y| stays within ``recovery_band`` (:mod:`synth.analysis.load`); the worst over the events.
 """
 from __future__ import annotations
 
@@ -83,6 +88,13 @@ REQUIREMENTS = (
     Requirement("zero_steady_state_error", "zero_steady_state_error", "%", "max", LOOP, "steady_state_error",
                 "zero steady-state error"),
     Requirement("qp_failures", None, "count", "max", SCENARIO, "qp_failures", "QP failures"),
+    Requirement("input_noise_rms", "input_noise_rms_max", "V", "max", SCENARIO, "input_noise_rms_V",
+                "rms voltage from sensor noise"),
+    Requirement("peak_error", "peak_error_max", "output", "max", SCENARIO, "load_peak_error",
+                "peak error after a load step"),
+    Requirement("iae", "iae_max", "output s", "max", SCENARIO, "load_iae", "IAE after a load step"),
+    Requirement("recovery_time", "recovery_time_max", "s", "max", SCENARIO, "load_recovery_time_s",
+                "recovery time after a load step"),
 )
 
 BY_NAME = {r.name: r for r in REQUIREMENTS}

@@ -728,7 +728,7 @@ def choose_osqp_rho(problem: DesignProblem, design: Design, grid=OSQP_RHO_GRID,
 
     def simulate_scenario(pp, _design, sc):
         return simulate_runner(pp.plant_ss(), ctrl, sc.t, sc.r, u_limits=(pp.u_min, pp.u_max),
-                               disturbance=sc.disturbance, noise=sc.noise)
+                               disturbance=sc.disturbance, noise=sc.noise, load=sc.load)
     law_limit = int(ctrl.max_iter)
     every = int(ctrl.settings["check_termination"])
     parts = [problem.with_plant(p) for p in problem.members] if problem.multi_plant else [problem]

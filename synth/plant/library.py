@@ -23,12 +23,27 @@ from .checks import run_checks
 from .model import Plant, form_to_discrete
 from .schema import InputDelay, PlantFile
 
-__all__ = ["load_plant", "plant_library_dir", "list_plants", "plant_index", "resolve_plant", "delayed"]
+__all__ = ["load_plant", "plant_library_dir", "list_plants", "plant_index", "resolve_plant", "delayed",
+           "with_input_delay"]
 
 
 def delayed(G, samples: int):
     """G(z) z^-samples: ``samples`` whole samples of dead time at the input."""
     return type(G)(np.asarray(G.num, float), np.concatenate([np.asarray(G.den, float), np.zeros(samples)]), G.Ts)
+
+
+def with_input_delay(plant: Plant, samples: int) -> Plant:
+    """``plant`` with ``samples`` more samples of input dead time (a spec's computation delay).
+
+    Every form of the model, its interval form and ``input_delay_samples`` get the delay, so
+    every simulator, the margins, the physical-limit LP and the MPC's prediction see it.
+    """
+    if not samples:
+        return plant
+    iv = plant.interval
+    return replace(plant, tf=delayed(plant.tf, samples), forms={k: delayed(G, samples) for k, G in plant.forms.items()},
+                   interval=None if iv is None else (*iv[:3], iv[3] + samples),
+                   input_delay_samples=plant.input_delay_samples + samples)
 
 
 def _delay_samples(pf, data, spath) -> int:

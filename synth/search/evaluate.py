@@ -210,6 +210,9 @@ class _Scenario:
     size: np.ndarray
     first: int
     req: object
+    load: np.ndarray | None = None  # (1, N) V at the plant's input, or None
+    lwin: tuple = ()                # load windows, samples relative to this run's start
+    noise_std: float = 0.0
 
 
 class BatchEvaluator:
@@ -254,11 +257,12 @@ class BatchEvaluator:
             first = int(np.searchsorted(sc.t, min(ev.at_s for ev in sc.events) - 1e-9))
             # before anything happens (r = d = noise = 0) every state stays at zero: start the run there (exact).
             # One sample before the first event is kept, as the step metrics read the sample before a step.
-            quiet = np.flatnonzero((sc.r != 0) | (sc.disturbance != 0) | (sc.noise != 0))
+            quiet = np.flatnonzero((sc.r != 0) | (sc.disturbance != 0) | (sc.noise != 0)
+                                   | (sc.load != 0 if sc.load is not None else False))
             k_start = max(0, min(first, int(quiet[0]) if quiet.size else first) - 1)
             N = sc.t.size
             if screen_s is not None:  # screening: the last window cut to screen_s after its step
-                last = max([w.k0 for w in ws] + [first])
+                last = max([w.k0 for w in ws] + [first] + [w.k0 for w in sc.load_windows])
                 N = min(N, last + int(np.ceil(screen_s / self.Ts)) + 1)
             sl = slice(k_start, N)
             self.scenarios.append(_Scenario(
@@ -267,7 +271,8 @@ class BatchEvaluator:
                 np.array([w.k0 - k_start for w in ws], np.int64),
                 np.array([min(w.k1, N) - k_start for w in ws], np.int64),
                 np.array([w.start for w in ws], float), np.array([w.size for w in ws], float), first - k_start,
-                sc.requirements))
+                sc.requirements, None if sc.load is None else np.ascontiguousarray(sc.load[None, sl]),
+                _shifted(sc.load_windows, k_start, N), sc.noise_std))
         self._grids = {}
         self._plants_cache = {}
         self.columns = self._columns()
@@ -380,7 +385,16 @@ class BatchEvaluator:
                 st = (np.sum(at_limit(u, pr.u_min, pr.u_max), axis=1) * self.Ts).reshape(M, B)
                 for i in range(M):
                     V[:, col_index[(i, sc.name, None, "saturated_time")]] = np.where(fin[i], st[i], np.inf)
-            if pr.objective != "fastest_settling":
+            rig = _rig_values(self, batch, sc, y, fin, M, B)
+            for name, val in rig.items():
+                for i in range(M):
+                    k = col_index.get((i, sc.name, None, name))
+                    if k is not None:
+                        V[:, k] = val[i]
+            if pr.objective == "load_iae":
+                if "load_iae_all" in rig:
+                    other = np.maximum(other, rig["load_iae_all"])
+            elif pr.objective != "fastest_settling":
                 other = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
         viol = np.zeros(B)
         for k, c in enumerate(self.columns):
@@ -396,7 +410,7 @@ class BatchEvaluator:
             else:
                 viol += _viol(V[:, k], c.limit, c.kind)
         objective = (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
-            if pr.objective in ("fastest_settling", "effort") else other.sum(axis=0)
+            if pr.objective in ("fastest_settling", "effort", "load_iae") else other.sum(axis=0)
         res = BatchResult(objective, viol, viol <= 0.0, self.columns, V if table else None)
         return res
 
@@ -418,7 +432,40 @@ class BatchEvaluator:
     def _simulate(self, loops, sc: _Scenario):
         """Every (plant, controller) loop of one scenario: rows plant-major (row = plant * B + candidate)."""
         (PA, PB, PC, PD, umin, umax, PN), (A, Br, By, C, Dr, Dy, Baw) = loops
-        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN)
+        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN, sc.load)
+
+
+def _shifted(windows, k_start: int, N: int) -> tuple:
+    """Load windows in the samples of a run that starts at ``k_start`` and ends at ``N`` (exclusive)."""
+    from ..analysis.load import LoadWindow
+    return tuple(LoadWindow(w.index, w.k0 - k_start, min(w.k1, N) - k_start, w.at_s, w.value) for w in windows)
+
+
+def _rig_values(ev: "BatchEvaluator", batch: ControllerBatch, sc: _Scenario, y, fin, M: int, B: int) -> dict:
+    """The rig requirements of one scenario, (M, B) per name: the verifier's definitions on the batch's runs.
+
+    ``input_noise_rms``: noise_std x ||C S||_2 (:func:`synth.analysis.noise.h2_norms` on the closed loops from
+    the measurement noise); ``peak_error``, ``iae``, ``recovery_time``: the worst load event
+    (:func:`synth.analysis.load.load_metrics`); ``load_iae_all``: the worst load IAE for the objective.
+    """
+    out = {}
+    s = sc.req
+    if s.input_noise_rms_max is not None:
+        from ..analysis.noise import loop_noise_h2
+        v = np.empty((M, B))
+        for i, G in enumerate(ev.ss):
+            v[i] = sc.noise_std * loop_noise_h2(G, batch.A, batch.By, batch.C, np.asarray(batch.Dy, float))
+        out["input_noise_rms"] = v
+    if sc.lwin:
+        from ..analysis.load import load_metrics
+        lm = load_metrics(sc.t, sc.r, y, sc.lwin, ev.Ts, s.recovery_band)
+        bad = ~fin.reshape(-1)
+        for name, key in (("peak_error", "peak_error"), ("iae", "iae"), ("recovery_time", "recovery_time_s")):
+            w = np.max(lm[key], axis=1)
+            w[bad] = np.inf
+            out[name] = w.reshape(M, B)
+        out["load_iae_all"] = out["iae"]
+    return out
 
 
 def _accumulate(objective, acc, sc, y, u, finite, Ts, M, B):

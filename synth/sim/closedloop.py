@@ -3,14 +3,19 @@
 The loop, per sample k (all signals at the plant's sample time; README "One sample of the
 closed loop"):
 
-    v     = u_{k-N}                                what reaches the plant: the input N samples ago
-    y0    = C x (+ D v when N > 0)                 plant output before the feedthrough of u_k
+    l     = load_k                                 load at the plant's input, V (0 without load events)
+    v     = u_{k-N} + l                            what reaches the plant: the input N samples ago, plus the load
+    y0    = C x + D l (+ D u_{k-N} when N > 0)     plant output before the feedthrough of u_k
     ym    = y0 (+ D sat(u_cmd) when N = 0) + d + n  what the sensor reads
     u_cmd = Cc xc + Dr r + Dy ym                   solved exactly (algebraic loop, N = 0 only)
     u     = sat(u_cmd)                             voltage actually applied
     y     = y0 (+ D u when N = 0) + d              noise-free output (with output disturbance d)
     xc'   = Ac xc + Br r + By ym + Baw (u - u_cmd) back-calculation enters through Baw
-    x'    = A x + B v                              (N = 0: v = u, the plant's input is this sample's)
+    x'    = A x + B v                              (N = 0: v = u + l, the plant's input is this sample's)
+
+**Load.** A load disturbance is a voltage at the plant's input, added to the applied voltage
+after the saturation and after any dead time (no controller computes it, so neither a
+computation delay nor the model's input delay defers it): the plant receives u_{k-N} + l_k.
 
 **Dead time.** A plant with N samples of input dead time, G(z) = G0(z) z^-N, is simulated
 as its undelayed realisation (A, B, C, D) of G0 fed from a delay line: a ring buffer of the
@@ -199,7 +204,7 @@ def two_input(ss: DiscreteSS) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True, fastmath=False)
-def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
+def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, ld, umin, umax, y_out, u_out, uc_out):
     """One closed loop of the module docstring (1-D signals; every state starts at zero, the delay line at 0 V).
 
     ``nd`` samples of input dead time: ``line`` holds u_{k-nd} .. u_{k-1}, its slot ``j``
@@ -225,6 +230,9 @@ def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, um
             ud = line[j]
             if D != 0.0:
                 y0 += D * ud
+        lk = ld[k]
+        if lk != 0.0 and D != 0.0:
+            y0 += D * lk
         v = 0.0
         for i in range(m):
             v += Cc[i] * xc[i]
@@ -253,7 +261,7 @@ def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, um
             for jj in range(m):
                 s += Ac[i, jj] * xc[jj]
             xcn[i] = s
-        up = u if nd == 0 else ud  # what the plant receives this sample
+        up = (u if nd == 0 else ud) + lk  # what the plant receives this sample: the load after the saturation
         for i in range(n):
             s = B[i] * up
             for jj in range(n):
@@ -269,26 +277,29 @@ def _one_loop(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, um
 
 
 @numba.njit(cache=True, parallel=True)
-def _kernel(A, B, C, D, ND, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y_out, u_out, uc_out):
-    """Every loop of a batch (loop index first), in parallel; ``r``, ``d``, ``noise`` have one row per loop or one."""
+def _kernel(A, B, C, D, ND, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, ld, umin, umax, y_out, u_out, uc_out):
+    """Every loop of a batch (loop index first), in parallel; ``r``, ``d``, ``noise``, ``ld`` have one row per loop
+    or one."""
     nb = A.shape[0]
     rs = 1 if r.shape[0] > 1 else 0
     ds = 1 if d.shape[0] > 1 else 0
     ws = 1 if noise.shape[0] > 1 else 0
+    ls = 1 if ld.shape[0] > 1 else 0
     for bi in numba.prange(nb):
         b = np.int64(bi)
         _one_loop(A[b], B[b], C[b], D[b], ND[b], Ac[b], Br[b], By[b], Cc[b], Dr[b], Dy[b], Baw[b], r[b * rs], d[b * ds],
-                  noise[b * ws], umin[b], umax[b], y_out[b], u_out[b], uc_out[b])
+                  noise[b * ws], ld[b * ls], umin[b], umax[b], y_out[b], u_out[b], uc_out[b])
 
 
-def run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, delay=None):
+def run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, delay=None, load=None):
     """Run the kernel on stacked arrays (loop index first); returns y, u, u_cmd of shape (loops, N).
 
     The low-level entry of :func:`simulate_batch` for callers that already hold stacked
     matrices (the batch evaluator): plants (A, B, C, D) in their undelayed realisation,
     controllers (Ac, Br, By, Cc, Dr, Dy, Baw), signals r, d, noise of shape (1, N) or
     (loops, N), limits umin, umax per loop (V), and ``delay``: samples of input dead time
-    per loop (the delay line of the module docstring; default none).
+    per loop (the delay line of the module docstring; default none), ``load``: the voltage at the plant's
+    input, shape (1, N) or (loops, N) (default none).
     """
     nb = A.shape[0]
     N = r.shape[1]
@@ -299,12 +310,13 @@ def run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, 
         np.asarray(delay, np.int64), (nb,)))
     if np.any(nd < 0):
         raise ValueError("input delays are whole samples >= 0")
-    _kernel(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, umin, umax, y, u, uc)
+    ld = np.zeros((1, N)) if load is None else np.ascontiguousarray(np.atleast_2d(np.asarray(load, float)))
+    _kernel(A, B, C, D, nd, Ac, Br, By, Cc, Dr, Dy, Baw, r, d, noise, ld, umin, umax, y, u, uc)
     return y, u, uc
 
 
 def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), disturbance=None, noise=None,
-                   anti_windup=None):
+                   anti_windup=None, load=None):
     """Simulate a batch of closed loops sample by sample.
 
     Parameters
@@ -323,6 +335,8 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
         Output disturbance and measurement noise, shape (N,) or (batch, N).
     anti_windup : ndarray, optional
         Back-calculation injection vectors Baw, shape (m,) or (batch, m).
+    load : ndarray, optional
+        Load at the plant's input, V, shape (N,) or (batch, N): added to the applied voltage.
 
     Returns
     -------
@@ -387,14 +401,15 @@ def simulate_batch(plants, controllers, r, *, u_limits=(-np.inf, np.inf), distur
     umax = np.broadcast_to(np.asarray(u_limits[1], float), (nb,)).copy()
     if np.any(umin >= umax):
         raise ValueError("actuator limits must satisfy u_min < u_max")
-    return run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, aw, r, d, w, umin, umax, delays)
+    return run_loops(A, B, C, D, Ac, Br, By, Cc, Dr, Dy, aw, r, d, w, umin, umax, delays,
+                     None if load is None else rows(load))
 
 
 def simulate(plant: DiscreteSS, controller: DiscreteSS, t: np.ndarray, r: np.ndarray, *,
-             u_limits=(-np.inf, np.inf), disturbance=None, noise=None, anti_windup=None) -> Trajectory:
+             u_limits=(-np.inf, np.inf), disturbance=None, noise=None, anti_windup=None, load=None) -> Trajectory:
     """Simulate one closed loop; see :func:`simulate_batch` for the arguments."""
     y, u, uc = simulate_batch([plant], [controller], r, u_limits=u_limits, disturbance=disturbance,
-                              noise=noise, anti_windup=None if anti_windup is None else [anti_windup])
+                              noise=noise, anti_windup=None if anti_windup is None else [anti_windup], load=load)
     return Trajectory(np.asarray(t, float), np.asarray(r, float), y[0], u[0], uc[0])
 
 

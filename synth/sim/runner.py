@@ -17,7 +17,8 @@ from .sample import PlantSampler
 __all__ = ["simulate_runner"]
 
 
-def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=None, noise=None) -> Trajectory:
+def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=None, noise=None,
+                    load=None) -> Trajectory:
     """Run ``runner.step(r, y_meas) -> u_cmd`` in the loop with ``plant`` (the runner is reset first).
 
     Parameters
@@ -32,6 +33,8 @@ def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=No
         Actuator limits, V.
     disturbance, noise : ndarray, optional
         Output disturbance and measurement noise (output unit).
+    load : ndarray, optional
+        Load at the plant's input, V: added to the applied voltage (after the saturation and the delay line).
 
     Returns
     -------
@@ -42,6 +45,7 @@ def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=No
     N = len(r)
     d = np.zeros(N) if disturbance is None else np.asarray(disturbance, float)
     w = np.zeros(N) if noise is None else np.asarray(noise, float)
+    ld = np.zeros(N) if load is None else np.asarray(load, float)
     P = PlantSampler(plant)
     y = np.empty(N)
     u = np.empty(N)
@@ -49,9 +53,9 @@ def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=No
     runner.reset()
     lo, hi = u_limits
     for k in range(N):
-        yk = P.output() + d[k]
+        yk = P.output(float(ld[k])) + d[k]
         c = runner.step(float(r[k]), yk + w[k])
         uk = min(max(c, lo), hi)
-        P.advance(uk)
+        P.advance(uk, float(ld[k]))
         y[k], u[k], uc[k] = yk, uk, c
     return Trajectory(np.asarray(t, float), np.asarray(r, float), y, u, uc)

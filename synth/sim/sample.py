@@ -3,16 +3,18 @@
 The definition (every simulator follows it; :mod:`synth.sim.closedloop`'s docstring has it
 with the algebraic loop of plant feedthrough):
 
-    y0    = C x                                   plant output before feedthrough
+    l     = load_k                                load at the plant's input, V (0 without load events)
+    y0    = C x + D l                             plant output before feedthrough
     y_m   = y0 + D u + d + n                      what the sensor reads
     u_cmd = Cc xc + Dr r + Dy y_m                 the controller's (pre-saturation) output
     u     = sat(u_cmd)                            the applied voltage
     xc'   = Ac xc + Br r + By y_m + Baw (u - u_cmd)   back-calculation through Baw
-    x'    = A x + B u
+    x'    = A x + B (u + l)
 
 A plant with N samples of input dead time is its undelayed realisation (A, B, C, D) fed
 from a delay line of the last N applied voltages (at rest: the rest input, 0 V): its input
-is u_{k-N}, so ``x' = A x + B u_{k-N}`` and y0 = C x + D u_{k-N} (no algebraic loop then).
+is u_{k-N}, so ``x' = A x + B (u_{k-N} + l)`` and y0 = C x + D u_{k-N} + D l (no algebraic loop then):
+the load acts after the delay line (no controller computes it).
 
 :func:`controller_step` is the controller's part for a strictly proper plant (y_m known
 before u), :class:`PlantSampler` the plant's part (delay line included): the gripper's
@@ -59,21 +61,27 @@ class PlantSampler:
         self.line = np.zeros(self.N)
         self.j = 0
 
-    def output(self) -> float:
-        """y0 = C x (+ D u_{k-N} with dead time): the output before this sample's input, output unit."""
+    def output(self, load: float = 0.0) -> float:
+        """y0 = C x (+ D u_{k-N} with dead time) + D l: the output before this sample's input, output unit.
+
+        ``load`` is this sample's load at the plant's input, V.
+        """
         y = float(self.C @ self.x) if self.x.size else 0.0
         if self.N and self.D != 0.0:
             y += self.D * float(self.line[self.j])
+        if load != 0.0 and self.D != 0.0:
+            y += self.D * load
         return y
 
-    def advance(self, u: float) -> None:
-        """Apply u_k (V): x' = A x + B u_{k-N} (N = 0: B u_k); u_k enters the delay line."""
+    def advance(self, u: float, load: float = 0.0) -> None:
+        """Apply u_k (V): x' = A x + B (u_{k-N} + l) (N = 0: B (u_k + l)); u_k enters the delay line, l does not."""
         if self.N:
             v = float(self.line[self.j])
             self.line[self.j] = u
             self.j = (self.j + 1) % self.N
         else:
             v = u
+        v = v + load
         if self.x.size:
             self.x = self.A @ self.x + self.B * v
 

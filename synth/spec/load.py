@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, PlantError, SpecError
-from ..plant.library import load_plant
+from ..analysis.load import load_windows
+from ..plant.library import load_plant, with_input_delay
 from ..project import find_root, plant_folders
 from ..problem import DesignProblem, ResolvedRequirements, ScenarioData, UncertaintySample
 from ..requirements import SCENARIO_FIELDS
@@ -113,6 +115,10 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     unit = plant.output_unit
     for pl, (_, key) in zip(plants[1:], named[1:]):
         _check_compatible(pl, plant, data, key, spath)
+    # a computation delay is input dead time of every plant the controller runs on
+    delay = computation_delay_samples(spec, data, spath, plant.Ts)
+    plants = [with_input_delay(pl, delay) for pl in plants]
+    plant = plants[0]
     req = spec.requirements
     te = None
     if req.tracking_error_max is not None:
@@ -124,6 +130,7 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         gain_margin_min=req.gain_margin_min, peak_sensitivity_max=req.peak_sensitivity_max,
         crossover_max=req.crossover_max, tracking_error_max=te, commanded_voltage_max=req.commanded_voltage_max,
         saturated_time_max=req.saturated_time_max, step_metrics=True,
+        **_rig_limits(req, unit, data, ("requirements",), spath),
     )
     total = 0
     scenarios = []
@@ -154,19 +161,25 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         rq = glob
         if sr is not None:
             over = {k: getattr(sr, k) for k in SCENARIO_FIELDS
-                    if k != "tracking_error_max" and getattr(sr, k) is not None}
+                    if k not in ("tracking_error_max",) + _RIG_FIELDS and getattr(sr, k) is not None}
             if sr.tracking_error_max is not None:
                 over["tracking_error_max"] = _out(sr.tracking_error_max, unit, data,
                                                   ("scenarios", i, "requirements", "tracking_error_max"), spath)
             over["step_metrics"] = sr.step_metrics
+            over.update({k: v for k, v in _rig_limits(sr, unit, data, ("scenarios", i, "requirements"), spath).items()
+                         if v is not None})
             rq = glob.replace(**over)
+        rq, load, lev, lwin = _rig_scenario(sc, i, rq, std if sc.noise_std is not None else None, t, data, spath)
+        if lev:  # a load event is an event: a step before it is judged up to its sample
+            wins = [replace(w, k1=min([w.k1] + [lw.k0 for lw in lwin if lw.k0 > w.k0])) for w in wins]
         if not np.any(r != 0):
             raise SpecError(f"scenario {sc.name!r} has a reference that stays at zero: nothing to verify",
                             position_of(data, ("scenarios", i, "reference"), spath))
         scenarios.append(ScenarioData(name=sc.name, t=t, r=r, disturbance=d, noise=noise, noise_std=std,
                                       noise_seed=sc.noise_seed, windows=tuple(wins), requirements=rq,
-                                      events=tuple(evs)))
-    uncertainty, design_members = _uncertainty(spec, data, spath, plants)
+                                      events=tuple(evs), load=load, load_events=lev, load_windows=lwin))
+    _rig_spec_checks(spec, scenarios, data, spath)
+    uncertainty, design_members = _uncertainty(spec, data, spath, plants, delay)
     raw = Path(path).read_bytes()
     assumed = [p.name for p in plants if p.output_unit_assumed]
     unit_assumption = _unit_assumption(spec, assumed, unit) if assumed else None
@@ -176,7 +189,7 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         objective=spec.objective, controller=spec.controller, compare_with=spec.compare_with,
         expect_infeasible=tuple(spec.expect_infeasible),
         plants=tuple(plants), design_members=tuple(design_members), uncertainty=tuple(uncertainty),
-        unit_assumption=unit_assumption,
+        unit_assumption=unit_assumption, computation_delay_samples=delay,
     )
 
 
@@ -231,7 +244,7 @@ def _check_designable(plant, data, key, spath) -> None:
                         "and the tool does not design against it", position_of(data, key, spath))
 
 
-def _uncertainty(spec: Spec, data, spath: str, plants: list):
+def _uncertainty(spec: Spec, data, spath: str, plants: list, delay: int = 0):
     """Draw every uncertainty set's members; the first ``design_samples`` of each join synthesis."""
     from ..plant.uncertainty import perturbed_plants
     sets, design = [], []
@@ -245,6 +258,7 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list):
         else:
             base = _plant_for(u.of, data, spath, key + ("of",))
             _check_compatible(base, plants[0], data, key + ("of",), spath)
+            base = with_input_delay(base, delay)
         if u.perturb == "interval" and base.interval is None:
             raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} has no interval form; name one that "
                             "does with of: (e.g. ipmc-interval)", position_of(data, key + ("perturb",), spath))
@@ -259,6 +273,120 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list):
             design.extend(perturbed_plants(base, u.perturb, u.design_samples, u.seed, amount=amount, digits=u.digits,
                                            stream="design"))
     return sets, design
+
+
+# ---------------------------------------------------------------------------------------------------
+# What a rig needs: computation delay, sensor-noise voltage, load disturbances
+# ---------------------------------------------------------------------------------------------------
+_RIG_FIELDS = ("input_noise_rms_max", "peak_error_max", "iae_max", "recovery_time_max")
+_LOAD_FIELDS = ("peak_error_max", "iae_max", "recovery_time_max")
+
+
+def computation_delay_samples(spec: Spec, data, spath: str, Ts: float) -> int:
+    """The spec's ``computation_delay`` in whole samples at ``Ts`` (s): '1 sample', '2 samples' or a multiple of Ts.
+
+    Raises
+    ------
+    SpecError
+        A bare number, a negative delay, or a time that is not a whole number of samples (located).
+    """
+    import re
+    v = spec.computation_delay
+    if v is None:
+        return 0
+    loc = position_of(data, ("computation_delay",), spath)
+    expect = "expected '<N> samples' (whole samples) or a multiple of the sample time such as '0.01 s'"
+    if isinstance(v, bool) or not isinstance(v, str):
+        raise SpecError(f"computation_delay: write its unit: {expect}", loc)
+    m = re.fullmatch(r"\s*([-+]?[0-9]+)\s*samples?\s*", v)
+    if m:
+        n = float(m.group(1))
+    else:
+        try:
+            n = parse_quantity(v, "s") / Ts
+        except UnitError as exc:
+            raise SpecError(f"computation_delay: {exc} ({expect})", loc) from None
+        if abs(n - round(n)) > 1e-9 * max(1.0, abs(n)):
+            raise SpecError(f"computation_delay {v} is {n:.6g} samples at Ts = {Ts:g} s, not a whole number: "
+                            "give a multiple of the sample time", loc)
+    if n < 0:
+        raise SpecError(f"computation_delay must not be negative ({v})", loc)
+    if n > 10000:
+        raise SpecError(f"computation_delay of {int(round(n))} samples: expected 0 to 10000 samples", loc)
+    return int(round(n))
+
+
+def _iae_limit(value, unit: str, data, loc, spath) -> float:
+    """An IAE limit in output unit x s: a number, or '0.05 mm s' (also 'mm*s')."""
+    import re
+    if isinstance(value, str):
+        m = re.fullmatch(r"\s*(.*?)\s*[*·]?\s*s\s*", value)
+        if m and m.group(1):
+            value = m.group(1)
+    v = _out(value, unit, data, loc, spath)
+    if not v > 0:
+        raise SpecError(f"{'.'.join(map(str, loc))}: must be positive", position_of(data, loc, spath))
+    return v
+
+
+def _rig_limits(req, unit: str, data, where: tuple, spath: str) -> dict:
+    """The rig requirements of a requirements block as numbers (V, output unit, output unit x s, s)."""
+    out = {"input_noise_rms_max": req.input_noise_rms_max, "recovery_time_max": req.recovery_time_max}
+    for k in ("peak_error_max", "recovery_band"):
+        v = getattr(req, k)
+        out[k] = None if v is None else _out(v, unit, data, where + (k,), spath)
+        if out[k] is not None and not out[k] > 0:
+            raise SpecError(f"{k} must be positive", position_of(data, where + (k,), spath))
+    out["iae_max"] = None if req.iae_max is None else _iae_limit(req.iae_max, unit, data, where + ("iae_max",), spath)
+    return out
+
+
+def _rig_scenario(sc, i: int, rq: ResolvedRequirements, noise_std, t, data, spath: str):
+    """A scenario's load signal and the rig requirements that apply to it.
+
+    A requirement the scenario's own block sets needs what it judges (noise_std, load events); one
+    from the spec's ``requirements:`` applies to the scenarios that have it. Returns the resolved
+    requirements, the load (V per sample, or None), the load events ((at s, value V), ...) and
+    their windows (:func:`synth.analysis.load.load_windows`).
+    """
+    own = sc.requirements
+    where = ("scenarios", i, "requirements")
+    if noise_std is None and rq.input_noise_rms_max is not None:
+        if own is not None and own.input_noise_rms_max is not None:
+            raise SpecError(f"scenario {sc.name!r}: input_noise_rms_max needs the scenario's noise_std (the sensor "
+                            "noise it judges)", position_of(data, where + ("input_noise_rms_max",), spath))
+        rq = rq.replace(input_noise_rms_max=None)
+    if not sc.load:
+        set_here = [k for k in _LOAD_FIELDS if own is not None and getattr(own, k) is not None]
+        if set_here:
+            raise SpecError(f"scenario {sc.name!r}: {set_here[0]} judges the response to load events, and the "
+                            "scenario has none (add load: [{at: ..., value: ...}])",
+                            position_of(data, where + (set_here[0],), spath))
+        return rq.replace(**{k: None for k in _LOAD_FIELDS}), None, (), ()
+    if rq.recovery_time_max is not None and rq.recovery_band is None:
+        key = where if own is not None and own.recovery_time_max is not None else ("requirements",)
+        raise SpecError(f"scenario {sc.name!r}: recovery_time_max needs recovery_band (the band |r - y| must stay "
+                        "within, in the output unit)", position_of(data, key + ("recovery_time_max",), spath))
+    lev = tuple((float(ev.at), float(ev.value)) for ev in sc.load)
+    load = reference_signal([SimEvent(a, v) for a, v in lev], t)
+    # each event is judged until the scenario's next event of any kind (synth.analysis.load)
+    windows = load_windows(lev, [ev.at for ev in sc.reference] + [ev.at for ev in sc.disturbance], t)
+    return rq, load, lev, windows
+
+
+def _rig_spec_checks(spec: Spec, scenarios: list, data, spath: str) -> None:
+    """Spec-level rig requirements must judge something: a scenario with noise_std, one with load events."""
+    req = spec.requirements
+    if req.input_noise_rms_max is not None and not any(sc.noise_std is not None for sc in spec.scenarios):
+        raise SpecError("input_noise_rms_max needs a scenario with noise_std (the sensor noise it judges)",
+                        position_of(data, ("requirements", "input_noise_rms_max"), spath))
+    loads = any(sc.load_events for sc in scenarios)
+    for k in _LOAD_FIELDS:
+        if getattr(req, k) is not None and not loads:
+            raise SpecError(f"{k} judges the response to load events, and no scenario has any (add load: "
+                            "[{at: ..., value: ...}] to a scenario)", position_of(data, ("requirements", k), spath))
+    if spec.objective == "load_iae" and not loads:
+        raise SpecError("objective load_iae needs a scenario with load events", position_of(data, ("objective",), spath))
 
 
 def load_problem(path: str | Path) -> DesignProblem:

@@ -54,9 +54,21 @@ class Requirements(StrictModel):
         default=None, description="largest |commanded| (pre-saturation) voltage of any scenario, V")
     saturated_time_max: Seconds | None = Field(
         default=None, description="longest total time a scenario may spend with the voltage at a limit, s")
+    input_noise_rms_max: Volts | None = Field(
+        default=None, description="largest rms voltage the sensor noise (noise_std) causes at the controller's "
+                                  "output, V (scenarios with noise_std)")
+    peak_error_max: OutputQuantity | None = Field(
+        default=None, description="largest |r - y| after a load event (scenarios with load events)")
+    iae_max: float | str | None = Field(
+        default=None, description="largest integral of |r - y| dt after a load event, output unit x s")
+    recovery_time_max: Seconds | None = Field(
+        default=None, description="longest time after a load event until |r - y| stays within recovery_band, s")
+    recovery_band: OutputQuantity | None = Field(
+        default=None, description="the band |r - y| must stay within to count as recovered (output unit)")
 
     @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "phase_margin_min",
-                     "gain_margin_min", "commanded_voltage_max", "crossover_max")
+                     "gain_margin_min", "commanded_voltage_max", "crossover_max", "input_noise_rms_max",
+                     "recovery_time_max")
     @classmethod
     def _positive(cls, v):
         if v is not None and v <= 0:
@@ -95,9 +107,15 @@ class ScenarioRequirements(StrictModel):
     tracking_error_max: OutputQuantity | None = None
     commanded_voltage_max: Volts | None = None
     saturated_time_max: Seconds | None = None
+    input_noise_rms_max: Volts | None = None
+    peak_error_max: OutputQuantity | None = None
+    iae_max: float | str | None = None
+    recovery_time_max: Seconds | None = None
+    recovery_band: OutputQuantity | None = None
     step_metrics: bool = True
 
-    @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "commanded_voltage_max")
+    @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "commanded_voltage_max",
+                     "input_noise_rms_max", "recovery_time_max")
     @classmethod
     def _positive(cls, v):
         if v is not None and v <= 0:
@@ -120,6 +138,20 @@ class ReferenceEvent(StrictModel):
         return v
 
 
+class LoadEvent(StrictModel):
+    """At ``at`` the load at the plant's input becomes ``value`` (V, added to the applied voltage)."""
+
+    at: Seconds
+    value: Volts
+
+    @field_validator("at")
+    @classmethod
+    def _nonneg(cls, v):
+        if v < 0:
+            raise ValueError("must not be negative")
+        return v
+
+
 class Scenario(StrictModel):
     """One closed-loop run that verification simulates and checks."""
 
@@ -129,6 +161,8 @@ class Scenario(StrictModel):
     disturbance: list[ReferenceEvent] = Field(default_factory=list, max_length=1000)
     noise_std: OutputQuantity | None = None
     noise_seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    load: list[LoadEvent] = Field(default_factory=list, max_length=1000,
+                                  description="voltage steps at the plant's input (V), after the saturation")
     requirements: ScenarioRequirements | None = None
 
     @field_validator("duration")
@@ -147,6 +181,12 @@ class Scenario(StrictModel):
         ats = [ev.at for ev in self.reference]
         if ats != sorted(ats):
             raise ValueError("reference events must be in time order")
+        for ev in self.load:
+            if ev.at > self.duration:
+                raise ValueError(f"load event at {ev.at:g} s is after the end of the scenario ({self.duration:g} s)")
+        lats = [ev.at for ev in self.load]
+        if lats != sorted(lats):
+            raise ValueError("load events must be in time order")
         return self
 
 
@@ -258,7 +298,7 @@ class UncertaintySet(StrictModel):
         return f"{self.of + '-' if self.of else ''}{what}"
 
 
-Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort"]
+Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort", "load_iae"]
 
 
 def family_union():
@@ -288,6 +328,10 @@ class Spec(StrictModel):
     requirements: Requirements
     scenarios: list[Scenario] = Field(min_length=1, max_length=100)
     objective: Objective = "fastest_settling"
+    computation_delay: int | str | None = Field(
+        default=None, description="samples between measuring y_k and applying the controller's output: '1 sample', "
+                                  "'2 samples', or a multiple of Ts such as '0.01 s' (the plant gets that much more "
+                                  "input dead time)")
     compare_with: ReferenceController | None = None
     expect_infeasible: list[Literal["steady_state_reachability", "settling_time_physical_limit"]] = Field(
         default_factory=list, max_length=2,

@@ -153,7 +153,11 @@ def _member_frequency(name: str, v: "Verification") -> dict:
 
 _SCENARIO_DETAIL = {"tracking_error": "max |r - y| from the first reference event",
                     "commanded_voltage": "largest |commanded| voltage, before the saturation",
-                    "saturated_time": "time with the applied voltage at a limit"}
+                    "saturated_time": "time with the applied voltage at a limit",
+                    "input_noise_rms": "noise_std x ||C S||_2: rms controller output from the sensor noise, linear loop",
+                    "peak_error": "max |r - y| after a load event, to the next event (worst event)",
+                    "iae": "integral of |r - y| dt after a load event, to the next event (worst event)",
+                    "recovery_time": "from a load event until |r - y| stays within recovery_band (worst event)"}
 
 
 def passes_unexcused(problem: DesignProblem, ver: Verification) -> bool:
@@ -183,6 +187,8 @@ def objective_value(problem: DesignProblem, ver: Verification) -> float:
         return float(max(vals)) if vals else math.nan
     if problem.objective == "effort":
         return float(max(np.max(np.abs(s.u)) for s in ver.scenarios))
+    if problem.objective == "load_iae":  # the worst IAE after a load event (synth.analysis.load)
+        return float(max(s.metrics["load_iae"] for s in ver.scenarios if "load_iae" in s.metrics))
     spec_of = {sc.name: sc for sc in problem.scenarios}
     total = 0.0
     for s in ver.scenarios:
@@ -205,9 +211,38 @@ def simulate_scenario(problem: DesignProblem, design: Design, sc):
     if design.runner is not None:
         from ..sim.runner import simulate_runner
         return simulate_runner(problem.plant_ss(), design.runner, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
-                               disturbance=sc.disturbance, noise=sc.noise)
+                               disturbance=sc.disturbance, noise=sc.noise, load=sc.load)
     return simulate(problem.plant_ss(), design.controller, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
-                    disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup)
+                    disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup, load=sc.load)
+
+
+def rig_metrics(problem: DesignProblem, design: Design, sc, y) -> dict:
+    """A scenario's sensor-noise voltage (when required) and load metrics (when it has load events).
+
+    ``input_noise_rms_V``: noise_std x ||C S||_2 of the linear loop (for an MPC its unconstrained
+    law); ``loads``: per load event its peak error, IAE and recovery time, and the worst of each
+    (``load_peak_error``, ``load_iae``, ``load_recovery_time_s``) over the noise-free output ``y``.
+    """
+    from ..analysis.load import load_metrics
+    from ..analysis.noise import noise_to_input_h2
+    out = {}
+    rq = sc.requirements
+    if rq.input_noise_rms_max is not None:
+        out["input_noise_rms_V"] = float(sc.noise_std * noise_to_input_h2(problem.plant_ss(), design.controller))
+    if sc.load_events:
+        wins = sc.load_windows
+        lm = load_metrics(sc.t, sc.r, y, wins, problem.Ts, rq.recovery_band)
+        out["loads"] = [{"at_s": w.at_s, "value_V": w.value, "from_s": float(sc.t[min(w.k0, sc.t.size - 1)]),
+                         "window_s": float((w.k1 - w.k0) * problem.Ts), "peak_error": _j(float(lm["peak_error"][0, j])),
+                         "iae": _j(float(lm["iae"][0, j])),
+                         **({"recovery_time_s": _j(float(lm["recovery_time_s"][0, j]))}
+                            if rq.recovery_band is not None else {})}
+                        for j, w in enumerate(wins)]
+        out["load_peak_error"] = float(np.max(lm["peak_error"]))
+        out["load_iae"] = float(np.max(lm["iae"]))
+        if rq.recovery_band is not None:
+            out["load_recovery_time_s"] = float(np.max(lm["recovery_time_s"]))
+    return out
 
 
 def verify(problem: DesignProblem, design: Design) -> Verification:
@@ -318,10 +353,11 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
                         det = f"{lbl}; {rq.settling_band:g} % band" if req.name == "settling_time" else lbl
                         reqs.append(_check(req.name, float(getattr(sm, req.metric)), lim, req.unit, req.kind,
                                            step=w.index, detail=det))
+        metrics.update(rig_metrics(problem, design, sc, tr.y))
         for req in by_scope(SCENARIO):
             lim = getattr(rq, req.field) if req.field else None
             if lim is not None:
-                reqs.append(_check(req.name, metrics[req.metric], lim, unit if req.unit == "output" else req.unit,
+                reqs.append(_check(req.name, metrics[req.metric], lim, req.unit.replace("output", unit),
                                    req.kind, detail=_SCENARIO_DETAIL[req.name]))
         if design.runner is not None and hasattr(design.runner, "stats"):
             st = design.runner.stats

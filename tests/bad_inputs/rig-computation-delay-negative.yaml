@@ -1,0 +1,8 @@
+# expect: computation_delay must not be negative
+plant: ipmc1-position
+controller: {family: pid}
+actuator: {min: -3 V, max: 3 V}
+computation_delay: -1 sample
+requirements: {overshoot_max: 20 %}
+scenarios:
+  - {name: s, duration: 10 s, reference: [{at: 1 s, value: 0.1 mm}]}

@@ -1,0 +1,7 @@
+# expect: load events must be in time order
+plant: ipmc1-position
+controller: {family: pid}
+actuator: {min: -3 V, max: 3 V}
+requirements: {overshoot_max: 20 %}
+scenarios:
+  - {name: s, duration: 10 s, reference: [{at: 1 s, value: 0.1 mm}], load: [{at: 6 s, value: 0.1 V}, {at: 4 s, value: 0 V}]}
