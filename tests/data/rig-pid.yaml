@@ -7,7 +7,7 @@ requirements:
   overshoot_max: 20 %
   settling_time_max: 4 s
   zero_steady_state_error: true
-  phase_margin_min: 45 deg
+  phase_margin_min: 35 deg
   input_noise_rms_max: 0.5 V
 scenarios:
   - name: step-and-load

@@ -117,6 +117,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import rig_scenarios as rig
+
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
            "simulate_loop", "rounding_ensemble", "step_metrics", "loop_margins", "closed_loop_matrices", "MPCLaw",
@@ -483,6 +485,7 @@ def build_plant(path) -> PlantModel:
         num, den = _c2d(_trim(cn), _trim(cd), Ts, method)
     else:
         raise ValueError(f"plant file {path}: the checker does not know the form use: {use!r}")
+    den = list(den) + [0.0] * rig.plant_input_delay(doc, Ts)  # input dead time: z^-N on the model
     num, den = normalise_tf(num, den)
     band = tuple(float(v) for v in doc.get("identified_band_hz", [0.0, math.inf]))
     p = PlantModel(doc.get("name", path.stem), tuple(num.tolist()), tuple(den.tolist()), Ts,
@@ -1988,7 +1991,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
         digest = sha256_file(pf)
         cx.equal(f"plant {nm}", f"plant file sha256 of {row['file']}", digest, row.get("sha256"))
         try:
-            pm = build_plant(pf)
+            pm = rig.with_computation_delay(build_plant(pf), spec_file)
         except (ValueError, KeyError, TypeError) as exc:
             cx.problem(f"plant {nm}", f"cannot build plant: {exc}")
             return report
@@ -2007,6 +2010,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     if "Ts" in cert.get("controller", {}):
         cx.close("controller", "Ts", Ts, cert["controller"]["Ts"], rtol=1e-12, atol=0.0)
     spec = read_spec(spec_file, nominal.output_unit, Ts)
+    rig.augment(cx, spec, spec_file, cert, Ts, nominal.output_unit)
     for k in spec.unknown:
         cx.problem("spec", f"requirement key {k} is unknown to the checker (cannot verify it)")
     # the spec's plants must be the certificate's named plants, in order
@@ -2076,12 +2080,20 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                     if traj is None:
                         traj = _get_trajectories(cx, cert, root, trajectory_dir, synth_out_dir, cert_path,
                                                  spec_file)
-                    ok_s = _check_mpc_scenario(cx, nm, sc, spec, pm, law, cs, traj, qp_budget, c, entailed,
-                                               unexcused)
+                    ok_s = _check_mpc_scenario(cx, nm, sc, spec, pm, law, rig.strip(sc, cs), traj, qp_budget, c,
+                                               entailed, unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, None, cs, ok_s, unexcused)
+            elif rig.has_load(sc):  # its own loop with the load at the plant's input
+                y, u, uc = rig.simulate(pm, ctrl, sc, spec.u_min, spec.u_max)
+                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, rig.strip(sc, cs), entailed,
+                                         unexcused=unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, y, cs, ok_s, unexcused)
             else:
                 y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
                 _sensitivity(cx, nm, pm, ctrl, sc, spec, y, u)
-                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, cs, entailed, unexcused=unexcused)
+                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, rig.strip(sc, cs), entailed,
+                                         unexcused=unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, y, cs, ok_s, unexcused)
                 _stepinfo_cross_check(cx, nm, sc, spec, pm, ctrl, y, u)
             sc_pass = sc_pass and ok_s
         fr_ok = _check_loop(cx, pm, ctrl, c, spec, freq, freq_reqs, multi, mi == 0, member_freq.get(pm.name),

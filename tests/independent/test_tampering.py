@@ -678,3 +678,66 @@ def test_time_constant_members_are_checked_against_the_definition(tmp_path):
     m["member"] = re.sub(r"x\d\.\d{4}$", new, m["member"])
     msg = _fails(_write(tmp_path, "tc", bad), spec_path=spec)
     assert "does not round to the name's" in msg, msg
+
+
+# ------------------------------------------------------------------------------------------------
+# a rig's requirements: sensor-noise voltage, load steps, computation delay (tests/data/rig-pid.yaml)
+# ------------------------------------------------------------------------------------------------
+RIG_SPEC = ROOT / "tests" / "data" / "rig-pid.yaml"
+RIG_PLANTS = ROOT / "tests" / "data" / "plants"
+
+
+@pytest.fixture(scope="module")
+def rig_cert(tmp_path_factory) -> Path:
+    """``synth compile tests/data/rig-pid.yaml`` into a temporary directory (subprocess)."""
+    import subprocess
+    import sys
+    base = tmp_path_factory.mktemp("rig")
+    exe = Path(sys.executable).parent / "synth"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
+    p = subprocess.run(cmd + ["compile", str(RIG_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
+                              "--controllers", str(base / "ctl"), "--no-report"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
+    path = base / "ctl" / "rig-pid.json"
+    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return path
+
+
+def _rig_check(path: Path):
+    return check_certificate(path, plant_dir=RIG_PLANTS, spec_path=RIG_SPEC)
+
+
+def test_rig_certificate_passes(rig_cert):
+    cert = json.loads(rig_cert.read_text(encoding="utf-8"))
+    assert cert["computation_delay_samples"] == 1 and cert["plants"][0]["den"][-1] == 0.0
+    names = {r["name"] for r in cert["verification"]["scenarios"][0]["requirements"]}
+    assert {"input_noise_rms", "peak_error", "iae", "recovery_time"} <= names, names
+    _rig_check(rig_cert)
+
+
+@pytest.mark.parametrize("name,metric", [("input_noise_rms", "input_noise_rms_V"), ("peak_error", "load_peak_error"),
+                                         ("iae", "load_iae"), ("recovery_time", "load_recovery_time_s")])
+def test_changed_rig_requirement_value(tmp_path, rig_cert, name, metric):
+    """The value moved, the metric and slack along (a consistent edit): the re-derivation catches it."""
+    cert = json.loads(rig_cert.read_text(encoding="utf-8"))
+    sc = cert["verification"]["scenarios"][0]
+    rq = _req(cert, sc["name"], name, step=None)
+    rq["value"] = rq["value"] * 0.9 + 0.01
+    rq["slack"] = rq["limit"] - rq["value"]
+    sc["metrics"][metric] = rq["value"]
+    with pytest.raises(CertificateMismatch) as exc:
+        _rig_check(_write(tmp_path, "rig-pid", cert))
+    assert f"{name} value" in str(exc.value), str(exc.value)
+
+
+def test_rig_dropped_computation_delay(tmp_path, rig_cert):
+    """The certificate's computation delay and the plant's z^-1 removed: the delay and the model disagree."""
+    cert = json.loads(rig_cert.read_text(encoding="utf-8"))
+    del cert["computation_delay_samples"]
+    row = cert["plants"][0]
+    row["den"] = row["den"][:-1]
+    del row["input_delay_samples"]
+    with pytest.raises(CertificateMismatch) as exc:
+        _rig_check(_write(tmp_path, "rig-pid", cert))
+    msg = str(exc.value)
+    assert "computation_delay_samples (spec vs certificate)" in msg and "plant den" in msg, msg

@@ -92,3 +92,19 @@ def test_the_gripper_force_model_starts_at_rest_at_contact_with_its_delay_line_e
     for x, z in ((a.force, b.force), (a.u, b.u), (a.position, b.position)):
         assert np.max(np.abs(x - z)) <= 1e-12
     assert np.all(a.force[a.contact_k: a.contact_k + 11] == 0) and np.any(a.force > 0)
+
+
+def test_a_load_step_is_one_trajectory_in_every_simulator():
+    """v = u_{k-N} + l: the kernel and the sample-by-sample runner apply the load alike, after the delay line."""
+    for p, G, ctrl, aw, t, r, noise in (_case(), _delayed_case()):
+        lim = (-3.0, 3.0) if p.input_delay_samples == 0 else (-2.0, 2.0)
+        k_load = t.size // 2
+        load = np.where(np.arange(t.size) >= k_load, -0.4, 0.0)
+        a = simulate(G, ctrl, t, r, u_limits=lim, anti_windup=aw, noise=noise, load=load)
+        b = simulate_runner(G, LinearRunner(ctrl, aw, lim), t, r, u_limits=lim, noise=noise, load=load)
+        for x, z in ((a.u, b.u), (a.y, b.y), (a.u_cmd, b.u_cmd)):
+            assert np.max(np.abs(x - z)) <= 1e-12
+        quiet = simulate(G, ctrl, t, r, u_limits=lim, anti_windup=aw, noise=noise)
+        assert np.array_equal(quiet.y[:k_load + 1], a.y[:k_load + 1])  # nothing moves before the load's effect
+        # the load reaches the output one sample after its step (a strictly proper G0), whatever the dead time
+        assert a.y[k_load + 1] != quiet.y[k_load + 1]
