@@ -2073,6 +2073,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                 continue
             if cs.get("plant") is not None and cs.get("plant") != pm.name:
                 cx.fail(nm, "scenario plant", pm.name, cs.get("plant"))
+            sc = rig.loaded(sc, pm)  # a load at the plant's input: G0 l added to the output disturbance
             if is_mpc:
                 if law is None:
                     ok_s = _check_mpc_scenario_without_law(cx, nm, sc, spec, pm, ctrl, cs)
@@ -2082,12 +2083,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                                                  spec_file)
                     ok_s = _check_mpc_scenario(cx, nm, sc, spec, pm, law, rig.strip(sc, cs), traj, qp_budget, c,
                                                entailed, unexcused)
-                ok_s = rig.check(cx, nm, sc, pm, ctrl, None, cs, ok_s, unexcused)
-            elif rig.has_load(sc):  # its own loop with the load at the plant's input
-                y, u, uc = rig.simulate(pm, ctrl, sc, spec.u_min, spec.u_max)
-                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, rig.strip(sc, cs), entailed,
-                                         unexcused=unexcused)
-                ok_s = rig.check(cx, nm, sc, pm, ctrl, y, cs, ok_s, unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, rig.csv_output(traj, nm, cs), cs, ok_s, unexcused)
             else:
                 y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
                 _sensitivity(cx, nm, pm, ctrl, sc, spec, y, u)
@@ -3892,9 +3888,10 @@ def _reverify_member(cx: _Ctx, where: str, wm: dict, spec: SpecData, nominal: Pl
     fails = []
     fail_vals = {}
     for sc in spec.scenarios:
+        sc = rig.loaded(sc, pm)
         y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
         vals = _scenario_values(sc, spec, y, u, uc, pm.Ts)
-        items = []
+        items = rig.member_items(sc, pm, ctrl, y)
         for ms in vals["steps"]:
             for rn, vk in STEP_REQ_VALUE.items():
                 lim = sc.limits.get(REQ_LIMIT_KEY[rn])

@@ -12,8 +12,11 @@ README's definitions:
   realisation), summed in blocks until the state has decayed below 1e-17 of its start (not a
   Lyapunov equation, as synth solves);
 * a load event sets the voltage l added at the plant's input after the saturation and after every
-  input delay: the plant's output is G(z) u + G0(z) l, G0 the model without its trailing
-  z^-N (simulated here as two realisations side by side, where synth runs one behind a delay line);
+  input delay: the plant's output is G(z) u + G0(z) l, G0 the model without its trailing z^-N.
+  The plant is linear, so the load's part G0 l does not depend on the controller: it is computed
+  here once per scenario and plant, open loop, and added to the output disturbance d, and every
+  loop of the checker (linear, MPC, uncertainty members) then runs as it does without a load
+  (synth instead feeds l into its delay-line kernel, after the delay line);
 * each load event is judged from its sample to the sample of the scenario's next event of any
   kind (exclusive) or the end: ``peak_error`` max |r - y|, ``iae`` sum |r - y| Ts, ``recovery_time``
   t_j - t_k0 with j the first sample from which |r - y| <= recovery_band to the window's end (0 if
@@ -173,33 +176,37 @@ def strip(sc, cs: dict) -> dict:
 # ------------------------------------------------------------------------------------------------
 # the loop with a load, and the noise's H2 norm
 # ------------------------------------------------------------------------------------------------
-def simulate(pm, ctrl, sc, u_min: float, u_max: float) -> tuple:
-    """The closed loop of the README's sample with the scenario's load: y, u, u_cmd (lists)."""
-    om = _ck().observable_matrices
-    Ap, Bp, Cp, Dp = om(pm.num, pm.den)
+def load_output(pm, lv) -> list:
+    """G0(z) l: the plant's output from the load alone (observable form of the undelayed model, at rest)."""
     n0, d0 = undelayed(pm.num, pm.den)
-    Al, Bl, Cl, Dl = om(n0, d0)
-    g = ctrl.Dy * Dp
-    x = np.zeros(Ap.shape[0])
-    xl = np.zeros(Al.shape[0])
-    xc = np.zeros(ctrl.m)
-    Y, U, UC = [], [], []
-    r, d, w, lv = sc.r, sc.d, sc.noise, sc.rig["load"]
-    for k in range(sc.N):
-        lk = lv[k]
-        y0 = float(Cp @ x) + float(Cl @ xl) + Dl * lk
-        v = float(ctrl.C @ xc) + ctrl.Dr * r[k] + ctrl.Dy * (y0 + d[k] + w[k])
-        u = min(max(v / (1.0 - g), u_min), u_max)
-        uc = v + g * u
-        y = y0 + Dp * u + d[k]
-        ym = y + w[k]
-        xc = ctrl.A @ xc + ctrl.Br * r[k] + ctrl.By * ym + ctrl.Baw * (u - uc)
-        x = Ap @ x + Bp * u
-        xl = Al @ xl + Bl * lk
-        Y.append(y)
-        U.append(u)
-        UC.append(uc)
-    return Y, U, UC
+    A, B, C, D = _ck().observable_matrices(n0, d0)
+    x = np.zeros(A.shape[0])
+    out = []
+    for lk in lv:
+        out.append(float(C @ x) + D * lk)
+        x = A @ x + B * lk
+    return out
+
+
+def loaded(sc, pm):
+    """The scenario with its load's output G0 l added to the output disturbance (``sc`` itself without a load)."""
+    if not has_load(sc):
+        return sc
+    yl = load_output(pm, sc.rig["load"])
+    out = replace(sc, d=[a + b for a, b in zip(sc.d, yl)])
+    out.rig = sc.rig
+    return out
+
+
+def csv_output(traj, nm: str, cs: dict):
+    """y of synth's CSV of an MPC scenario (replayed through the checker's law), or None."""
+    if not traj:
+        return None
+    from pathlib import Path
+    path = Path(traj) / f"{nm}.csv"
+    if not path.is_file():
+        path = Path(traj) / (cs.get("csv") or f"{nm}.csv")
+    return _ck().read_csv(path)["y"] if path.is_file() else None
 
 
 def noise_h2(pm, ctrl, block: int = 512, max_samples: int = 5_000_000) -> float:
@@ -258,6 +265,23 @@ def load_values(sc, y, Ts: float) -> list:
     return out
 
 
+def member_items(sc, pm, ctrl, y) -> list:
+    """The rig requirements of a scenario on one plant as (name, value, limit, kind, step) for a member's verdict."""
+    rig = getattr(sc, "rig", None)
+    if not rig:
+        return []
+    lim = rig["limits"]
+    out = []
+    if "input_noise_rms_max" in lim:
+        out.append(("input_noise_rms", rig["noise_std"] * noise_h2(pm, ctrl), lim["input_noise_rms_max"], "max", None))
+    if rig["windows"]:
+        vals = load_values(sc, y, pm.Ts)
+        for name, key in (("peak_error", "peak_error"), ("iae", "iae"), ("recovery_time", "recovery_time_s")):
+            if RIG_REQS[name] in lim:
+                out.append((name, max(v[key] for v in vals), lim[RIG_REQS[name]], "max", None))
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # the comparison with the certificate
 # ------------------------------------------------------------------------------------------------
@@ -277,8 +301,7 @@ def check(cx, nm: str, sc, pm, ctrl, y, cs: dict, verdict: bool, unexcused: list
                      met["input_noise_rms_V"], rtol=RTOL_H2, atol=ATOL, stat="input_noise_rms")
     if rig["windows"]:
         if y is None:
-            cx.problem(nm, "load events on a scenario whose loop the checker does not re-simulate here (MPC): "
-                           "not verified")
+            cx.problem(nm, "load events on a scenario without a trajectory to judge them on (MPC without its CSV)")
             return False
         vals = load_values(sc, y, pm.Ts)
         theirs = met.get("loads") or []
