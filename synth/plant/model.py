@@ -94,6 +94,9 @@ class Plant:
         model without it.
     output_unit_assumed : bool
         The source does not state the output unit; ``output_unit`` is an assumption.
+    zpk : tuple or None
+        The published pole/zero table as printed, ``(zeros, poles, gain)`` (complex tuples and a
+        float), when the plant file ``use:``s its ``zpk`` form: rounding acts on these digits.
     forms : dict
         Every published form as a discrete transfer function, keyed by form name.
     checks : list of Finding
@@ -121,6 +124,7 @@ class Plant:
     open_loop: str = "stable"
     input_delay_samples: int = 0
     output_unit_assumed: bool = False
+    zpk: tuple | None = None  # (zeros, poles, gain) as printed, when ``use: zpk``
 
     @property
     def num(self) -> np.ndarray:

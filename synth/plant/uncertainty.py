@@ -16,7 +16,8 @@ from ..errors import InputError
 from .checks import interval_members
 from .model import DiscreteTF, c2d
 
-__all__ = ["perturbed_plants", "corner_plants", "rounding_half_unit", "member_dc_gain", "STREAMS"]
+__all__ = ["perturbed_plants", "corner_plants", "rounding_half_unit", "member_dc_gain", "STREAMS", "zpk_parameters",
+           "zpk_from_parameters"]
 
 # independent random streams of one seed: members that join synthesis are never the members verification
 # counts (numpy SeedSequence children 0 and 1 of the seed)
@@ -84,6 +85,75 @@ def rounding_half_unit(c: np.ndarray, digits: int) -> np.ndarray:
     return out
 
 
+def zpk_parameters(zeros, poles, gain) -> tuple[np.ndarray, list]:
+    """The printed numbers of a pole/zero table, in the order a rounding set draws them.
+
+    Zeros, then poles, in the published order: a real root is one number; a complex root is
+    two, its real and imaginary parts, and the conjugate listed after it (the first later
+    root equal to its conjugate) is no number of its own: it stays the conjugate. Then the
+    gain. An unpaired complex root is two numbers like any other.
+
+    Returns
+    -------
+    values : ndarray
+        The printed numbers (dimensionless; the gain in output unit per V).
+    layout : list of tuple
+        ``("zero" | "pole", index, "re" | "im")`` or ``("gain",)`` per number, and
+        ``("zero" | "pole", index, "conj", of_index)`` for each conjugate that follows its partner.
+    """
+    values, layout = [], []
+    for what, roots in (("zero", list(zeros)), ("pole", list(poles))):
+        partner: dict = {}
+        for i, r in enumerate(roots):
+            if i in partner:
+                layout.append((what, i, "conj", partner[i]))
+                continue
+            values.append(r.real)
+            layout.append((what, i, "re"))
+            if r.imag != 0:
+                values.append(r.imag)
+                layout.append((what, i, "im"))
+                j = next((k for k in range(i + 1, len(roots)) if k not in partner and roots[k] == r.conjugate()), None)
+                if j is not None:
+                    partner[j] = i
+    values.append(float(gain))
+    layout.append(("gain",))
+    return np.asarray(values, float), layout
+
+
+def zpk_from_parameters(values, layout, n_zeros: int, n_poles: int) -> tuple[list, list, float]:
+    """Zeros, poles and gain from the numbers :func:`zpk_parameters` lists (perturbed or not)."""
+    roots = {"zero": [0j] * n_zeros, "pole": [0j] * n_poles}
+    gain = 0.0
+    it = iter(values)
+    for entry in layout:
+        if entry[0] == "gain":
+            gain = float(next(it))
+        elif entry[2] == "re":
+            roots[entry[0]][entry[1]] = complex(next(it), 0.0)
+        elif entry[2] == "im":
+            roots[entry[0]][entry[1]] += 1j * next(it)
+    for entry in layout:  # conjugates last: their partner is complete by now
+        if entry[0] != "gain" and entry[2] == "conj":
+            roots[entry[0]][entry[1]] = roots[entry[0]][entry[3]].conjugate()
+    return roots["zero"], roots["pole"], gain
+
+
+def _rounded_zpk(plant, u: np.ndarray, digits: int) -> DiscreteTF:
+    """A rounding member of a plant used in its pole/zero form: every printed number moved by u times its half unit.
+
+    ``u`` holds one number in [-1, 1) per entry of :func:`zpk_parameters`; the input dead time
+    is kept (z^-N).
+    """
+    zeros, poles, gain = plant.zpk
+    values, layout = zpk_parameters(zeros, poles, gain)
+    moved = values + u * rounding_half_unit(values, digits)
+    z, p, k = zpk_from_parameters(moved, layout, len(zeros), len(poles))
+    num = k * np.real(np.poly(z)) if z else np.array([k])
+    den = np.concatenate([np.real(np.poly(p)), np.zeros(plant.input_delay_samples)])
+    return DiscreteTF(np.asarray(num, float), den, plant.Ts)
+
+
 def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None = None,
                      digits: int | None = None, stream: str = "verification") -> list:
     """Members of an uncertainty set around ``plant``.
@@ -97,9 +167,11 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
         ``pole_radius``: every pole's radius times such a factor (clipped below 1), numerator
         rescaled so the DC gain is kept; ``time_constant``: every pole's continuous-time time
         constant times such a factor (complex pairs by their natural frequency), DC gain kept;
-        ``rounding``: every numerator and denominator
-        coefficient (except the monic leading 1) uniform within half a unit of its
-        ``digits``-th significant digit; ``interval``: coefficients uniform in the plant's
+        ``rounding``: the printed numbers of the form the plant file uses, each uniform
+        within half a unit of its ``digits``-th significant digit: for ``zpk`` every zero, pole
+        (real and imaginary parts; conjugate pairs stay pairs) and the gain, one draw per number
+        of :func:`zpk_parameters` in its order; for the other forms every numerator and
+        denominator coefficient (except the monic leading 1) of the discrete model; ``interval``: coefficients uniform in the plant's
         continuous coefficient boxes, discretised with the plant file's method.
     n : int
         Number of members.
@@ -129,7 +201,7 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             G = c2d(nums[i], dens[i], plant.Ts, method)
             if delay:
                 G = DiscreteTF(G.num, np.concatenate([G.den, np.zeros(delay)]), G.Ts)
-            out.append(replace(plant, tf=G, name=f"{plant.name}~interval[{tagk}{i}]", checks=()))
+            out.append(replace(plant, tf=G, name=f"{plant.name}~interval[{tagk}{i}]", checks=(), zpk=None))
         return out
     if kind in ("gain", "pole_radius", "time_constant") and (amount is None or not 0 < amount < 1):
         raise InputError(f"a {kind} perturbation needs an amount between 0 and 100 %")
@@ -149,6 +221,9 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             f = rng.uniform(1 - amount, 1 + amount)
             G = _time_constants_scaled(plant, f)
             tag = f"x{f:.4f}"
+        elif kind == "rounding" and plant.form_used == "zpk" and plant.zpk is not None:
+            G = _rounded_zpk(plant, rng.uniform(-1, 1, len(zpk_parameters(*plant.zpk)[0])), digits)
+            tag = ""
         elif kind == "rounding":
             hn = rounding_half_unit(num0, digits)
             hd = rounding_half_unit(den0, digits)
@@ -160,7 +235,7 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
         else:
             raise InputError(f"unknown perturbation {kind!r}; expected gain, pole_radius, time_constant, rounding or "
                              "interval")
-        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tagk}{i}]{tag}", checks=()))
+        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tagk}{i}]{tag}", checks=(), zpk=None))
     return out
 
 
@@ -177,7 +252,7 @@ def corner_plants(plant, kind: str, amount: float) -> list:
             G = _time_constants_scaled(plant, f)
         else:
             raise InputError(f"a {kind} set has no corners")
-        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tag}]x{f:.4f}", checks=()))
+        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tag}]x{f:.4f}", checks=(), zpk=None))
     return out
 
 

@@ -3540,6 +3540,10 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
                 if abs(x - x0) > half * (1 + 1e-9) + 1e-15:
                     return (f"{what}[{k}] = {x!r} is not within half a unit of the {dig}th significant digit of "
                             f"the base's {x0!r}")
+    elif kind == "rounding" and base.form == "zpk" and u.get("digits") is not None and base.file:
+        from .uncertainty_sets import zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
+        return zpk_rounding_problem(load_yaml(base.file), int(u["digits"]), int(u.get("seed", 0)), index, design,
+                                    num, den)
     return None
 
 
@@ -3713,6 +3717,9 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
                 cx.problem(f"{where} {m.get('member')}", f"member of {u.get('name')}: {why}")
         if u.get("breakdown") is not None:
             _check_breakdown(cx, where, u["breakdown"], mem, spec)
+        if u.get("gain_interval") is not None and su.get("perturb") == "gain":
+            from .uncertainty_sets import check_gain_interval  # re-derived by bisection on the closed-loop roots
+            check_gain_interval(cx, where, u["gain_interval"], c, base, quantity(su["amount"], "%") / 100.0, number)
         if mem:
             worst = min(mem, key=lambda m: (bool(m.get("passed")), number(m.get("worst_relative_slack"))))
             wm = u.get("worst_member") or {}

@@ -72,3 +72,46 @@ def test_time_constant_members_scale_every_time_constant_and_keep_the_dc_gain():
                     sm = np.log(moved[np.argmin(np.abs(moved - want))]) / Ts
                     assert -sm.real / abs(sm) == pytest.approx(zeta, rel=1e-6)
                     assert abs(sm) == pytest.approx(abs(s) / f, rel=1e-6)
+
+
+def _checker_sets():
+    """The independent checker's uncertainty-set module (it imports nothing of synth), loaded from its file."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "independent" / "uncertainty_sets.py"
+    spec = importlib.util.spec_from_file_location("checker_uncertainty_sets", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_rounding_a_pole_zero_table_moves_its_printed_digits_and_keeps_the_dc_gain_sign():
+    """ipmc1-force uses its pole/zero table: rounding moves every printed pole, zero (both parts, conjugates
+    kept) and the gain within half a unit of the 4th digit, so no member's DC gain changes sign (57 of 100 did
+    when the coefficients of the product were rounded); the independent checker rebuilds the same members."""
+    from synth.plant.uncertainty import zpk_parameters
+    from synth.yamlio import read_yaml
+    p = load_plant("ipmc1-force")
+    zeros, poles, gain = p.zpk
+    vals, _ = zpk_parameters(zeros, poles, gain)
+    assert len(vals) == 3 + 2 + 2 + 1  # three real zeros, two real poles, one complex pair, the gain
+    half = rounding_half_unit(vals, 4)
+    members = perturbed_plants(p, "rounding", 100, seed=0, digits=4)
+    assert all(np.sign(m.dc_gain) == np.sign(p.dc_gain) for m in members)
+    for m in members[:10]:
+        mz, mp = np.roots(m.num), np.roots(m.den)
+        for z0, roots in [(z, mz) for z in zeros] + [(q, mp) for q in poles]:
+            near = roots[np.argmin(np.abs(roots - z0))]
+            assert abs(near.real - z0.real) <= rounding_half_unit(np.array([z0.real]), 4)[0] * (1 + 1e-6)
+            assert abs(near.imag - z0.imag) <= max(rounding_half_unit(np.array([z0.imag]), 4)[0], 1e-12) * (1 + 1e-6)
+        assert abs(m.num[0] - gain) <= half[-1] * (1 + 1e-12)
+        assert np.all(np.isreal(np.poly(mp)))  # the complex pair stayed a conjugate pair: a real polynomial
+    chk = _checker_sets()
+    from synth.plant.library import plant_library_dir
+    doc = read_yaml(plant_library_dir() / "ipmc1-force.yaml", ValueError)
+    design = perturbed_plants(p, "rounding", 2, seed=0, digits=4, stream="design")
+    for i, m in enumerate(members[:5]):
+        assert chk.zpk_rounding_problem(doc, 4, 0, i, False, m.num, m.den) is None
+    for i, m in enumerate(design):
+        assert chk.zpk_rounding_problem(doc, 4, 0, i, True, m.num, m.den) is None
+    assert "not the rounding member" in chk.zpk_rounding_problem(doc, 4, 0, 1, False, members[0].num, members[0].den)
