@@ -376,19 +376,44 @@ def cmd_robust(args) -> int:
               f"{rep['fraction_lower_bound']:.1%})")
         print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
               + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
-        for line in breakdown_lines(rep["breakdown"]):
+        for line in breakdown_lines(rep["breakdown"], rep["members"]):
             print(f"  {line}")
+        if rep.get("gain_interval"):
+            print(f"  {gain_interval_line(rep['gain_interval'])}")
     return 0 if rep["passed"] else 1
 
 
-def breakdown_lines(b: dict) -> list:
-    """The failure breakdown of a Monte-Carlo report as lines of text (see synth.verify.montecarlo)."""
+def gain_interval_line(g: dict) -> str:
+    """What a gain set's report proves (see synth.verify.montecarlo.gain_set_proof), as one line of text."""
+    if g.get("low") is None:
+        return f"gain interval: {g['statement']}"
+    ends = ", ".join(f"{side} end at {g[side + '_hz']:.4g} Hz" for side in ("low", "high") if g.get(side + "_hz") is not None)
+    lo, hi = g["set_range"]
+    return (f"stable for every plant-gain factor in ({_fmt(g['low'])}, {_fmt(g['high'])})"
+            f"{f' (phase crossovers: {ends})' if ends else ''}; the set's range [{lo:g}, {hi:g}] is "
+            f"{'inside it: proven stable' if g['set_range_proven_stable'] else 'NOT inside it'}")
+
+
+def breakdown_lines(b: dict, members: list | None = None) -> list:
+    """The failure breakdown of a Monte-Carlo report as lines of text (see synth.verify.montecarlo).
+
+    With the report's ``members``, the line of unreachable members says how many of them pass all the same (the
+    pass fraction counts every member) and the per-requirement lines say how many members they are drawn from.
+    """
     out = []
     u = b["unreachable"]
     if u["members"]:
         names = ", ".join(u["names"][:3]) + (f" and {u['members'] - 3} more" if u["members"] > 3 else "")
-        out.append(f"{u['members']} member(s) cannot reach a reference level at all (physics, not the controller): "
-                   f"{names}")
+        counted = ""
+        if members is not None:
+            apart = set(u["names"])
+            passing = sum(1 for m in members if m["member"] in apart and m["passed"])
+            counted = f"; {passing} of them pass all the same, and the pass fraction counts all of them"
+        out.append(f"{u['members']} member(s) cannot reach a reference level at all (physics, not the controller"
+                   f"{counted}): {names}")
+        if members is not None and b["by_requirement"]:
+            rest = sum(1 for m in members if not m["passed"] and m["member"] not in apart)
+            out.append(f"of the other {rest} failing member(s), per requirement:")
     for r in b["by_requirement"]:
         rel = "<=" if r["kind"] == "max" else ">="
         out.append(f"{r['members']} fail {r['requirement']}: worst {_fmt(r['worst_value'])} {r['unit']} "

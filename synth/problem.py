@@ -66,6 +66,7 @@ class UncertaintySample:
     config: object
     of: str
     members: tuple
+    base: Plant | None = None  # the plant the members perturb
 
 
 @dataclass(frozen=True)

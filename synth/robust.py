@@ -77,6 +77,11 @@ def robustness_report(spec: str | Path, controllers_dir: str | Path = "controlle
     summaries = verify_members(problem, {"controller": cert["controller"], "method": cert.get("method", "")},
                                members, executor)
     rep = uncertainty_report(cfg.label, base.name, cfg, summaries)
+    if kind == "gain":
+        from .families import design_from_entry
+        from .verify.montecarlo import gain_set_proof
+        design = design_from_entry(cert["controller"], problem, cert.get("method", ""))
+        rep["gain_interval"] = gain_set_proof(base, design, amount)
     # no pass-fraction requirement here: the verdict of a robustness check is "every member passes"
     rep.update({"spec": str(spec), "passed": rep["passed_members"] == rep["samples"]})
     return rep

@@ -250,7 +250,7 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list):
                             "does with of: (e.g. ipmc-interval)", position_of(data, key + ("perturb",), spath))
         amount = None if u.amount is None else u.amount / 100.0
         members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits)
-        sets.append(UncertaintySample(u.label, u, base.name, tuple(members)))
+        sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base))
         if u.design_corners:
             from ..plant.uncertainty import corner_plants
             design.extend(corner_plants(base, u.perturb, amount))

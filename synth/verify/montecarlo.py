@@ -27,7 +27,7 @@ from ..problem import DesignProblem, unreachable_levels
 from ..requirements import BY_NAME
 
 __all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncertainty_report", "verify_uncertainty",
-           "failure_breakdown"]
+           "failure_breakdown", "gain_set_proof"]
 
 CHUNK = 100  # members per task: large enough to amortise shipping the problem, small enough to spread
 
@@ -148,6 +148,47 @@ def failure_breakdown(members: list) -> dict:
             "by_requirement": table}
 
 
+def gain_set_proof(plant, design: Design, amount: float) -> dict:
+    """What is proven about a gain set: the interval of plant-gain factors over which the loop stays stable.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the set perturbs (its numerator times a factor k).
+    design : Design
+        The controller (its C(z) and its realisation: every closed-loop state counts).
+    amount : float
+        The set's half-width as a fraction: its factors are [1 - amount, 1 + amount].
+
+    Returns
+    -------
+    dict
+        ``low``, ``high`` (the open interval of factors, :func:`synth.analysis.gain_interval.gain_interval`),
+        ``low_hz``, ``high_hz``, ``phase_crossovers``, ``proven_by``, the set's ``set_range`` and
+        ``set_range_proven_stable`` (the whole range inside the interval), and ``statement`` in words.
+    """
+    from ..analysis.gain_interval import gain_interval
+    from ..sim.closedloop import closed_loop_matrices, tf_to_ss
+    num, den = np.asarray(plant.num, float), np.asarray(plant.den, float)
+
+    def rho(k: float) -> float:  # the whole closed loop (observer and hidden modes too), plant times k
+        A = closed_loop_matrices(tf_to_ss(num * k, den), design.controller)[0]
+        return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    gi = gain_interval(np.polymul(design.num, num), np.polymul(design.den, den), plant.Ts, rho)
+    lo, hi = 1.0 - amount, 1.0 + amount
+    if gi is None:
+        return {"low": None, "high": None, "low_hz": None, "high_hz": None, "phase_crossovers": [],
+                "proven_by": "the closed loop is not stable at factor 1 (or no consistent interval was found)",
+                "set_range": [lo, hi], "set_range_proven_stable": False,
+                "statement": "no interval of plant-gain factors around 1 is proven stable"}
+    d = gi.to_dict()
+    ok = gi.covers(lo, hi)
+    d.update({"set_range": [lo, hi], "set_range_proven_stable": bool(ok),
+              "statement": (f"the loop is stable for every plant-gain factor in ({gi.low:.6g}, {gi.high:.6g}); the "
+                            f"set's range [{lo:g}, {hi:g}] lies {'inside it: every member is stable' if ok else 'partly outside it: members beyond its ends are unstable'}")})
+    return d
+
+
 def uncertainty_report(label: str, of: str, config, members: list) -> dict:
     """The report of one uncertainty set from its members' summaries (see the module docstring)."""
     n = len(members)
@@ -182,6 +223,8 @@ def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, lo
     for us in problem.uncertainty:
         members = verify_members(problem, part, us.members, executor)
         rep = uncertainty_report(us.label, us.of, us.config, members)
+        if us.config.perturb == "gain" and us.base is not None:
+            rep["gain_interval"] = gain_set_proof(us.base, design, float(us.config.amount) / 100.0)
         log(f"  uncertainty {us.label}: {rep['passed_members']}/{rep['samples']} members pass "
             f"(lower bound {rep['fraction_lower_bound']:.3f} at {rep['confidence']:g})")
         out.append(rep)

@@ -3460,7 +3460,8 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     gain: the base's num times one factor in 1 +/- amount, the base's den; pole_radius: den_i =
     base den_i f^i (every pole scaled by f in 1 +/- amount), num a multiple of the base's keeping its
     DC gain; rounding (base in ``tf`` form): every coefficient within half a unit of the last of
-    ``digits`` significant digits of the base's.  Interval members are not checked here.
+    ``digits`` significant digits of the base's; (base in ``zpk`` form) the member redrawn from the plant
+    file's printed poles, zeros and gain (:mod:`uncertainty_sets`).  Interval members are not checked here.
     ``corner`` (``"lo"``/``"hi"``): a design corner ``<plant>~<perturb>[lo|hi]x<factor>``, factor
     exactly 1 -/+ amount, num/den as :func:`design_corner` builds them (to PLANT_RTOL).
     """

@@ -678,3 +678,16 @@ def test_time_constant_members_are_checked_against_the_definition(tmp_path):
     m["member"] = re.sub(r"x\d\.\d{4}$", new, m["member"])
     msg = _fails(_write(tmp_path, "tc", bad), spec_path=spec)
     assert "does not round to the name's" in msg, msg
+
+
+def test_the_gain_interval_is_re_derived(tmp_path, with_breakdown):
+    """The gain set's interval of stable plant-gain factors (phase crossovers) against the checker's bisection on
+    the closed-loop roots: an upper end moved by 0.1 % and a flipped verdict on the set's range are both found."""
+    cert = copy.deepcopy(with_breakdown)
+    u = next(u for u in cert["verification"]["uncertainty"] if u["perturb"] == "gain")
+    gi = u["gain_interval"]
+    assert gi["set_range_proven_stable"] is True and gi["high"] > 1.2
+    gi["high"] *= 1.001
+    gi["set_range_proven_stable"] = False
+    msg = _fails(_write(tmp_path, PID, cert))
+    assert "gain_interval] high" in msg and "gain_interval] set_range_proven_stable" in msg, msg

@@ -64,3 +64,15 @@ def test_the_breakdown_says_why_members_fail_and_counts_physics_apart():
         v = verify(problem.with_plant(p), design)
         assert {(s.split("@")[0], r.name) for s, r in v.failures()} == \
             {(f["where"], f["requirement"]) for f in members[p.name]["failed"]}
+
+
+def test_a_gain_set_states_the_proven_interval_of_stable_gain_factors():
+    """ipmc2-position-pid under gain +/-20 %: the phase crossovers prove the loop stable for every factor in
+    (0, 3.94), which holds the set's range [0.8, 1.2]; no member of the set is unstable, as proven."""
+    from synth.robust import robustness_report
+    rep = robustness_report("specs/ipmc2-position-pid.yaml", "controllers", "gain", 0.2, 4, 7)
+    gi = rep["gain_interval"]
+    assert gi["low"] == 0.0 and gi["high"] == pytest.approx(3.9362, rel=1e-4)
+    assert gi["high_hz"] == pytest.approx(90.85, rel=1e-3) and gi["set_range"] == [0.8, 1.2]
+    assert gi["set_range_proven_stable"] is True and "90.8513 Hz" in gi["proven_by"]
+    assert not any(f["requirement"] == "closed_loop_stable" for m in rep["members"] for f in m["failed"])
