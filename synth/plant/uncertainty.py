@@ -207,6 +207,9 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
         raise InputError(f"a {kind} perturbation needs an amount between 0 and 100 %")
     if kind == "rounding" and (digits is None or digits < 1):
         raise InputError("a rounding perturbation needs digits >= 1")
+    if kind == "rounding" and plant.form_used == "ct_interval_tf":
+        raise InputError(f"plant {plant.name!r} uses its ct_interval_tf form, whose printed numbers are coefficient "
+                         "bounds, not coefficients: there are no digits to round (sample the boxes: interval)")
     num0, den0 = plant.num, plant.den
     for i in range(n):
         if kind == "gain":

@@ -248,6 +248,10 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list):
         if u.perturb == "interval" and base.interval is None:
             raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} has no interval form; name one that "
                             "does with of: (e.g. ipmc-interval)", position_of(data, key + ("perturb",), spath))
+        if u.perturb == "rounding" and base.form_used == "ct_interval_tf":
+            raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} uses its ct_interval_tf form, whose "
+                            "printed numbers are coefficient bounds, not coefficients: there are no digits to round; "
+                            "sample the boxes with perturb: interval", position_of(data, key + ("perturb",), spath))
         amount = None if u.amount is None else u.amount / 100.0
         members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits)
         sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base))

@@ -199,8 +199,9 @@ class UncertaintySet(StrictModel):
     ``perturb``: ``gain`` (DC gain times a factor uniform in 1 +/- ``amount``), ``pole_radius``
     (every pole's radius times such a factor, DC gain kept), ``time_constant`` (every pole's
     continuous-time time constant times such a factor, complex pairs by their natural frequency,
-    DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every published
-    coefficient uniform within half a unit of its ``digits``-th significant digit: the set of
+    DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every printed
+    number of the form the plant file uses — a pole/zero table's poles, zeros and gain, else the
+    coefficients — uniform within half a unit of its ``digits``-th significant digit: the set of
     models the printed numbers cannot tell apart), ``interval`` (members of the plant's
     coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
     (default: the spec's nominal plant). ``design_corners`` adds the set's two extremes to

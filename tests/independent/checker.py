@@ -52,6 +52,9 @@ Requirements and metrics (README definitions, re-derived here)
   (:func:`_check_member_loops`), the worst member's scenarios are simulated (``worst_relative_slack`` =
   the smallest (limit - value)/|limit| (max) or (value - limit)/|limit| (min) over every requirement
   instance, -inf for a non-finite value; its listed failures, values to their 4 printed digits).
+  A gain set's ``gain_interval`` (the open interval of stable plant-gain factors) is re-derived by
+  bisection on the closed-loop roots, and rounding members of a ``zpk`` plant are redrawn from its
+  printed poles, zeros and gain (:mod:`uncertainty_sets`).
 * Non-finite numbers are the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON is checked).
 
 Verdict and excuses
