@@ -691,3 +691,39 @@ def test_the_gain_interval_is_re_derived(tmp_path, with_breakdown):
     gi["set_range_proven_stable"] = False
     msg = _fails(_write(tmp_path, PID, cert))
     assert "gain_interval] high" in msg and "gain_interval] set_range_proven_stable" in msg, msg
+
+
+_ZPK_ROUNDING_MEMBERS = """
+import json
+from synth.plant.library import load_plant
+from synth.plant.uncertainty import perturbed_plants
+p = load_plant("ipmc1-force")
+ms = perturbed_plants(p, "rounding", 3, 5, digits=4) + perturbed_plants(p, "rounding", 2, 5, digits=4, stream="design")
+print(json.dumps([{"member": m.name, "num": m.num.tolist(), "den": m.den.tolist()} for m in ms]))
+"""
+
+
+def test_rounding_members_of_a_pole_zero_table_are_redrawn_from_the_printed_digits():
+    """Rounding members of ipmc1-force (used in its zpk form), drawn by synth in a subprocess: the checker
+    redraws each from the plant file's printed poles, zeros and gain and accepts them; a member whose
+    coefficients were rounded instead (its den moved by 1e-5 in one coefficient) or drawn for another index
+    is refused."""
+    import subprocess
+    import sys
+    from .checker import _member_problem, build_plant
+    out = subprocess.run([sys.executable, "-c", _ZPK_ROUNDING_MEMBERS], cwd=ROOT, check=True, timeout=120,
+                         capture_output=True, text=True).stdout
+    rows = json.loads(out)
+    base = build_plant(ROOT / "plants" / "ipmc1-force.yaml")
+    u = {"perturb": "rounding", "digits": 4, "seed": 5, "plant": "ipmc1-force"}
+    for i, r in enumerate(rows[:3]):
+        assert _member_problem(u, base, r["member"], r["num"], r["den"], False, i) is None, r["member"]
+    for i, r in enumerate(rows[3:]):
+        assert _member_problem(u, base, r["member"], r["num"], r["den"], True, i) is None, r["member"]
+    r = rows[1]
+    den = list(r["den"])
+    den[2] += 1e-5
+    assert "not the rounding member rebuilt" in _member_problem(u, base, r["member"], r["num"], den, False, 1)
+    swapped = rows[2]
+    assert "not the rounding member rebuilt" in _member_problem(u, base, r["member"], swapped["num"], swapped["den"],
+                                                               False, 1)
