@@ -108,6 +108,10 @@ def cmd_analyze(args) -> int:
         raise InputError(str(exc)) from None
     d = a.to_dict()
     d = {"plant": p.name, "Ts": p.Ts, "controller": {"num": num, "den": den}, **d}
+    from .analysis.gain_interval import gain_interval
+    import numpy as np
+    gi = gain_interval(np.polymul(num, p.num), np.polymul(den, p.den), p.Ts)
+    d["gain_interval"] = gi.to_dict() if gi is not None else None
     if args.json:
         print(dumps(d))
         return 0
@@ -129,6 +133,11 @@ def cmd_analyze(args) -> int:
         print("  no phase crossover: gain margin infinite")
     print(f"  peak sensitivity Ms = {m.peak_sensitivity:.4g} at {m.peak_sensitivity_hz:.4g} Hz; guarantees gain in "
           f"[{m.disk_gain_margin[0]:.3g}, {m.disk_gain_margin[1]:.3g}] and phase +/- {m.disk_phase_margin_deg:.1f} deg")
+    if gi is not None:
+        ends = ", ".join(f"{side} at {hz:.5g} Hz" for side, hz in (("lower end", gi.low_hz), ("upper end", gi.high_hz))
+                         if hz is not None)
+        print(f"  stable for every plant-gain factor in ({_fmt(gi.low, 6)}, {_fmt(gi.high, 6)})"
+              f"{f' (phase crossovers: {ends})' if ends else ''}")
     if a.step is not None:
         s = a.step
         print(f"  unit step (unsaturated, {args.band:g} % band): overshoot {s.overshoot_pct:.2f} %, rise "

@@ -50,6 +50,10 @@ def test_analyze_json_open_loop(capsys):
     for k in ("closed_loop_poles", "stable", "gain_crossover_hz", "gain_margin_db", "step"):
         assert k in d
     assert {"overshoot_pct", "rise_time_s", "settling_time_s", "steady_state"} <= set(d["step"])
+    # the interval of stable plant-gain factors ends at the phase crossover of the gain margin
+    gi = d["gain_interval"]
+    assert gi["low"] == 0.0 and gi["high"] == pytest.approx(10 ** (d["gain_margin_db"] / 20), rel=1e-9)
+    assert gi["high_hz"] == pytest.approx(d["phase_crossover_hz"], rel=1e-9)
 
 
 def test_analyze_with_controller(capsys):
