@@ -396,7 +396,8 @@ def gain_interval_line(g: dict) -> str:
     """What a gain set's report proves (see synth.verify.montecarlo.gain_set_proof), as one line of text."""
     if g.get("low") is None:
         return f"gain interval: {g['statement']}"
-    ends = ", ".join(f"{side} end at {g[side + '_hz']:.4g} Hz" for side in ("low", "high") if g.get(side + "_hz") is not None)
+    ends = ", ".join(f"{side} end at {g[side + '_hz']:.4g} Hz" for side in ("low", "high")
+                     if g.get(side + "_hz") is not None)
     lo, hi = g["set_range"]
     return (f"stable for every plant-gain factor in ({_fmt(g['low'])}, {_fmt(g['high'])})"
             f"{f' (phase crossovers: {ends})' if ends else ''}; the set's range [{lo:g}, {hi:g}] is "

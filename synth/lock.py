@@ -115,7 +115,29 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
             if u0["passed_members"] != rep["passed_members"] or u0["samples"] != rep["samples"]:
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
+            msgs += _gain_interval_changes(rep, u0)
     return LockCheck(not msgs, msgs, ver, cert, why)
+
+
+def _gain_interval_changes(rep: dict, recorded: dict) -> list:
+    """How a gain set's recorded interval of stable plant-gain factors differs from the one found now (none when the
+    certificate records none: it predates the record)."""
+    g0, g = recorded.get("gain_interval"), rep.get("gain_interval")
+    if g0 is None or g is None:
+        return []
+    out = []
+    for end in ("low", "high"):
+        a, b = g0.get(end), g.get(end)
+        a = float(a) if isinstance(a, (str, int, float)) else None
+        b = float(b) if isinstance(b, (int, float)) else None
+        if (a is None) != (b is None) or (a is not None and a != b and not (
+                math.isfinite(a) and math.isfinite(b) and same_value(a, b, 1.0))):
+            out.append(f"uncertainty {rep['name']}: stable plant-gain factors end ({end}) at {b} now, certificate "
+                       f"says {a}")
+    if bool(g0.get("set_range_proven_stable")) != bool(g.get("set_range_proven_stable")):
+        out.append(f"uncertainty {rep['name']}: the set's range proven stable is {g.get('set_range_proven_stable')} "
+                   f"now, certificate says {g0.get('set_range_proven_stable')}")
+    return out
 
 
 def same_value(recorded: float, value: float, limit: float) -> bool:

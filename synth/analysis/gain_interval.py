@@ -217,7 +217,8 @@ def gain_interval(num, den, Ts: float, spectral_radius=None) -> GainInterval | N
             return None
         return f"{side} {k:.6g} at {f:.6g} Hz (L = -1/{k:.6g})"
     ends = [e for e in (end(lo, lo_hz, "lower"), end(hi, hi_hz, "upper")) if e]
-    text = "phase crossovers (L real and negative over [0, Nyquist]): " + (", ".join(ends) if ends else "none bounds it")
+    text = "phase crossovers (L real and negative over [0, Nyquist]): " + (", ".join(ends) if ends else
+                                                                           "none bounds it")
     if lo == 0.0 and lo_hz is None and not any("lower" in h for h in how):
         text += "; no crossover below 1 (lower end 0)"
     if not math.isfinite(hi):

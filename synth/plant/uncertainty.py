@@ -171,7 +171,8 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
         within half a unit of its ``digits``-th significant digit: for ``zpk`` every zero, pole
         (real and imaginary parts; conjugate pairs stay pairs) and the gain, one draw per number
         of :func:`zpk_parameters` in its order; for the other forms every numerator and
-        denominator coefficient (except the monic leading 1) of the discrete model; ``interval``: coefficients uniform in the plant's
+        denominator coefficient (except the monic leading 1) of the discrete model;
+        ``interval``: coefficients uniform in the plant's
         continuous coefficient boxes, discretised with the plant file's method.
     n : int
         Number of members.

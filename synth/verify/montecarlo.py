@@ -183,9 +183,10 @@ def gain_set_proof(plant, design: Design, amount: float) -> dict:
                 "statement": "no interval of plant-gain factors around 1 is proven stable"}
     d = gi.to_dict()
     ok = gi.covers(lo, hi)
+    where = "inside it: every member is stable" if ok else "partly outside it: factors just beyond an end are unstable"
     d.update({"set_range": [lo, hi], "set_range_proven_stable": bool(ok),
-              "statement": (f"the loop is stable for every plant-gain factor in ({gi.low:.6g}, {gi.high:.6g}); the "
-                            f"set's range [{lo:g}, {hi:g}] lies {'inside it: every member is stable' if ok else 'partly outside it: members beyond its ends are unstable'}")})
+              "statement": f"the loop is stable for every plant-gain factor in ({gi.low:.6g}, {gi.high:.6g}); the "
+                           f"set's range [{lo:g}, {hi:g}] lies {where}"})
     return d
 
 
