@@ -108,6 +108,10 @@ def cmd_analyze(args) -> int:
         raise InputError(str(exc)) from None
     d = a.to_dict()
     d = {"plant": p.name, "Ts": p.Ts, "controller": {"num": num, "den": den}, **d}
+    from .analysis.gain_interval import gain_interval
+    import numpy as np
+    gi = gain_interval(np.polymul(num, p.num), np.polymul(den, p.den), p.Ts)
+    d["gain_interval"] = gi.to_dict() if gi is not None else None
     if args.json:
         print(dumps(d))
         return 0
@@ -129,6 +133,11 @@ def cmd_analyze(args) -> int:
         print("  no phase crossover: gain margin infinite")
     print(f"  peak sensitivity Ms = {m.peak_sensitivity:.4g} at {m.peak_sensitivity_hz:.4g} Hz; guarantees gain in "
           f"[{m.disk_gain_margin[0]:.3g}, {m.disk_gain_margin[1]:.3g}] and phase +/- {m.disk_phase_margin_deg:.1f} deg")
+    if gi is not None:
+        ends = ", ".join(f"{side} at {hz:.5g} Hz" for side, hz in (("lower end", gi.low_hz), ("upper end", gi.high_hz))
+                         if hz is not None)
+        print(f"  stable for every plant-gain factor in ({_fmt(gi.low, 6)}, {_fmt(gi.high, 6)})"
+              f"{f' (phase crossovers: {ends})' if ends else ''}")
     if a.step is not None:
         s = a.step
         print(f"  unit step (unsaturated, {args.band:g} % band): overshoot {s.overshoot_pct:.2f} %, rise "
@@ -376,19 +385,45 @@ def cmd_robust(args) -> int:
               f"{rep['fraction_lower_bound']:.1%})")
         print(f"  worst member {w['member']} (DC gain {w['dc_gain']:.4g}): "
               + ("; ".join(w["failures"]) if w["failures"] else f"passes, relative slack {w['worst_relative_slack']:.3g}"))
-        for line in breakdown_lines(rep["breakdown"]):
+        for line in breakdown_lines(rep["breakdown"], rep["members"]):
             print(f"  {line}")
+        if rep.get("gain_interval"):
+            print(f"  {gain_interval_line(rep['gain_interval'])}")
     return 0 if rep["passed"] else 1
 
 
-def breakdown_lines(b: dict) -> list:
-    """The failure breakdown of a Monte-Carlo report as lines of text (see synth.verify.montecarlo)."""
+def gain_interval_line(g: dict) -> str:
+    """What a gain set's report proves (see synth.verify.montecarlo.gain_set_proof), as one line of text."""
+    if g.get("low") is None:
+        return f"gain interval: {g['statement']}"
+    ends = ", ".join(f"{side} end at {g[side + '_hz']:.4g} Hz" for side in ("low", "high")
+                     if g.get(side + "_hz") is not None)
+    lo, hi = g["set_range"]
+    return (f"stable for every plant-gain factor in ({_fmt(g['low'])}, {_fmt(g['high'])})"
+            f"{f' (phase crossovers: {ends})' if ends else ''}; the set's range [{lo:g}, {hi:g}] is "
+            f"{'inside it: proven stable' if g['set_range_proven_stable'] else 'NOT inside it'}")
+
+
+def breakdown_lines(b: dict, members: list | None = None) -> list:
+    """The failure breakdown of a Monte-Carlo report as lines of text (see synth.verify.montecarlo).
+
+    With the report's ``members``, the line of unreachable members says how many of them pass all the same (the
+    pass fraction counts every member) and the per-requirement lines say how many members they are drawn from.
+    """
     out = []
     u = b["unreachable"]
     if u["members"]:
         names = ", ".join(u["names"][:3]) + (f" and {u['members'] - 3} more" if u["members"] > 3 else "")
-        out.append(f"{u['members']} member(s) cannot reach a reference level at all (physics, not the controller): "
-                   f"{names}")
+        counted = ""
+        if members is not None:
+            apart = set(u["names"])
+            passing = sum(1 for m in members if m["member"] in apart and m["passed"])
+            counted = f"; {passing} of them pass all the same, and the pass fraction counts all of them"
+        out.append(f"{u['members']} member(s) cannot reach a reference level at all (physics, not the controller"
+                   f"{counted}): {names}")
+        if members is not None and b["by_requirement"]:
+            rest = sum(1 for m in members if not m["passed"] and m["member"] not in apart)
+            out.append(f"of the other {rest} failing member(s), per requirement:")
     for r in b["by_requirement"]:
         rel = "<=" if r["kind"] == "max" else ">="
         out.append(f"{r['members']} fail {r['requirement']}: worst {_fmt(r['worst_value'])} {r['unit']} "

@@ -52,6 +52,9 @@ Requirements and metrics (README definitions, re-derived here)
   (:func:`_check_member_loops`), the worst member's scenarios are simulated (``worst_relative_slack`` =
   the smallest (limit - value)/|limit| (max) or (value - limit)/|limit| (min) over every requirement
   instance, -inf for a non-finite value; its listed failures, values to their 4 printed digits).
+  A gain set's ``gain_interval`` (the open interval of stable plant-gain factors) is re-derived by
+  bisection on the closed-loop roots, and rounding members of a ``zpk`` plant are redrawn from its
+  printed poles, zeros and gain (:mod:`uncertainty_sets`).
 * Non-finite numbers are the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON is checked).
 
 Verdict and excuses
@@ -3468,7 +3471,8 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     gain: the base's num times one factor in 1 +/- amount, the base's den; pole_radius: den_i =
     base den_i f^i (every pole scaled by f in 1 +/- amount), num a multiple of the base's keeping its
     DC gain; rounding (base in ``tf`` form): every coefficient within half a unit of the last of
-    ``digits`` significant digits of the base's.  Interval members are not checked here.
+    ``digits`` significant digits of the base's; (base in ``zpk`` form) the member redrawn from the plant
+    file's printed poles, zeros and gain (:mod:`uncertainty_sets`).  Interval members are not checked here.
     ``corner`` (``"lo"``/``"hi"``): a design corner ``<plant>~<perturb>[lo|hi]x<factor>``, factor
     exactly 1 -/+ amount, num/den as :func:`design_corner` builds them (to PLANT_RTOL).
     """
@@ -3548,6 +3552,10 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
                 if abs(x - x0) > half * (1 + 1e-9) + 1e-15:
                     return (f"{what}[{k}] = {x!r} is not within half a unit of the {dig}th significant digit of "
                             f"the base's {x0!r}")
+    elif kind == "rounding" and base.form == "zpk" and u.get("digits") is not None and base.file:
+        from .uncertainty_sets import zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
+        return zpk_rounding_problem(load_yaml(base.file), int(u["digits"]), int(u.get("seed", 0)), index, design,
+                                    num, den)
     return None
 
 
@@ -3721,6 +3729,9 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
                 cx.problem(f"{where} {m.get('member')}", f"member of {u.get('name')}: {why}")
         if u.get("breakdown") is not None:
             _check_breakdown(cx, where, u["breakdown"], mem, spec)
+        if u.get("gain_interval") is not None and su.get("perturb") == "gain":
+            from .uncertainty_sets import check_gain_interval  # re-derived by bisection on the closed-loop roots
+            check_gain_interval(cx, where, u["gain_interval"], c, base, quantity(su["amount"], "%") / 100.0, number)
         if mem:
             worst = min(mem, key=lambda m: (bool(m.get("passed")), number(m.get("worst_relative_slack"))))
             wm = u.get("worst_member") or {}

@@ -741,3 +741,52 @@ def test_rig_dropped_computation_delay(tmp_path, rig_cert):
         _rig_check(_write(tmp_path, "rig-pid", cert))
     msg = str(exc.value)
     assert "computation_delay_samples (spec vs certificate)" in msg and "plant den" in msg, msg
+
+
+def test_the_gain_interval_is_re_derived(tmp_path, with_breakdown):
+    """The gain set's interval of stable plant-gain factors (phase crossovers) against the checker's bisection on
+    the closed-loop roots: an upper end moved by 0.1 % and a flipped verdict on the set's range are both found."""
+    cert = copy.deepcopy(with_breakdown)
+    u = next(u for u in cert["verification"]["uncertainty"] if u["perturb"] == "gain")
+    gi = u["gain_interval"]
+    assert gi["set_range_proven_stable"] is True and gi["high"] > 1.2
+    gi["high"] *= 1.001
+    gi["set_range_proven_stable"] = False
+    msg = _fails(_write(tmp_path, PID, cert))
+    assert "gain_interval] high" in msg and "gain_interval] set_range_proven_stable" in msg, msg
+
+
+_ZPK_ROUNDING_MEMBERS = """
+import json
+from synth.plant.library import load_plant
+from synth.plant.uncertainty import perturbed_plants
+p = load_plant("ipmc1-force")
+ms = perturbed_plants(p, "rounding", 3, 5, digits=4) + perturbed_plants(p, "rounding", 2, 5, digits=4, stream="design")
+print(json.dumps([{"member": m.name, "num": m.num.tolist(), "den": m.den.tolist()} for m in ms]))
+"""
+
+
+def test_rounding_members_of_a_pole_zero_table_are_redrawn_from_the_printed_digits():
+    """Rounding members of ipmc1-force (used in its zpk form), drawn by synth in a subprocess: the checker
+    redraws each from the plant file's printed poles, zeros and gain and accepts them; a member whose
+    coefficients were rounded instead (its den moved by 1e-5 in one coefficient) or drawn for another index
+    is refused."""
+    import subprocess
+    import sys
+    from .checker import _member_problem, build_plant
+    out = subprocess.run([sys.executable, "-c", _ZPK_ROUNDING_MEMBERS], cwd=ROOT, check=True, timeout=120,
+                         capture_output=True, text=True).stdout
+    rows = json.loads(out)
+    base = build_plant(ROOT / "plants" / "ipmc1-force.yaml")
+    u = {"perturb": "rounding", "digits": 4, "seed": 5, "plant": "ipmc1-force"}
+    for i, r in enumerate(rows[:3]):
+        assert _member_problem(u, base, r["member"], r["num"], r["den"], False, i) is None, r["member"]
+    for i, r in enumerate(rows[3:]):
+        assert _member_problem(u, base, r["member"], r["num"], r["den"], True, i) is None, r["member"]
+    r = rows[1]
+    den = list(r["den"])
+    den[2] += 1e-5
+    assert "not the rounding member rebuilt" in _member_problem(u, base, r["member"], r["num"], den, False, 1)
+    swapped = rows[2]
+    assert "not the rounding member rebuilt" in _member_problem(u, base, r["member"], swapped["num"], swapped["den"],
+                                                               False, 1)
