@@ -128,7 +128,14 @@ def cmd_analyze(args) -> int:
     else:
         print("  no phase crossover: gain margin infinite")
     print(f"  peak sensitivity Ms = {m.peak_sensitivity:.4g} at {m.peak_sensitivity_hz:.4g} Hz; guarantees gain in "
-          f"[{m.disk_gain_margin[0]:.3g}, {m.disk_gain_margin[1]:.3g}] and phase +/- {m.disk_phase_margin_deg:.1f} deg")
+          f"[{m.sensitivity_disk_gain_range[0]:.3g}, {m.sensitivity_disk_gain_range[1]:.3g}] and phase +/- "
+          f"{m.sensitivity_disk_phase_margin_deg:.1f} deg")
+    if a.peaks is not None:
+        k = a.peaks
+        print(f"  complementary peak Mt = {k.complementary_peak:.4g} at {k.complementary_peak_hz:.4g} Hz; balanced disk "
+              f"margin alpha = {k.disk_margin_alpha:.4g} (phase +/- {k.disk_margin_deg:.1f} deg, gain "
+              f"[{k.disk_margin_gain_db[0]:.3g}, {k.disk_margin_gain_db[1]:.3g}] dB) at {k.disk_margin_hz:.4g} Hz; "
+              f"noise gain max |C S| = {k.noise_gain:.4g} V per {p.output_unit} at {k.noise_gain_hz:.4g} Hz")
     if a.step is not None:
         s = a.step
         print(f"  unit step (unsaturated, {args.band:g} % band): overshoot {s.overshoot_pct:.2f} %, rise "

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .analysis.peaks import UnmodelledDynamics
 from .plant.model import Plant
 from .sim.closedloop import DiscreteSS, tf_to_ss
 
@@ -37,6 +38,10 @@ class ResolvedRequirements:
     commanded_voltage_max: float | None = None
     saturated_time_max: float | None = None
     step_metrics: bool = True
+    complementary_peak_max: float | None = None
+    disk_margin_min: float | None = None         # deg
+    noise_gain_max: float | None = None          # V per output unit
+    unmodelled_dynamics: UnmodelledDynamics | None = None
 
     def replace(self, **kw) -> "ResolvedRequirements":
         return replace(self, **kw)

@@ -30,6 +30,16 @@ Definitions (the README's):
   frequency when |L| stays at or above 1 up to it): a loop that crosses over above the band the
   model was identified in relies on dynamics nobody measured;
 * ``zero_steady_state_error``: |1 - T(1)| * 100 <= 1e-6 % (the exact DC gain of the loop);
+* ``complementary_peak``: Mt = max |T| = max |L / (1 + L)| over (0, Nyquist] (L = C G broken at the plant
+  input, C the feedback path);
+* ``disk_margin``: the balanced (skew 0) disk margin alpha = 1 / max |(S - T) / 2| over (0, Nyquist],
+  as its phase margin 2 atan(alpha / 2) in deg (its gain range, in dB, is
+  +/- 20 log10((1 + alpha/2) / (1 - alpha/2)), unbounded above for alpha >= 2);
+* ``noise_gain``: max |C S| = max |C / (1 + L)| over (0, Nyquist], V per output unit: the voltage a
+  unit of measurement noise makes at the worst frequency;
+* ``unmodelled_dynamics``: max |W T| over (0, Nyquist] with the multiplicative weight |W| = ``in_band``
+  up to the top f_b of the plant's identified band, ``beyond`` from ``from`` x f_b on, log |W| linear
+  in log f between; robust stability for every plant G (1 + Delta W), |Delta| <= 1, needs it < 1 (strict);
 * ``qp_failures``: QP solves of an MPC that did not return "solved".
 """
 from __future__ import annotations
@@ -83,6 +93,13 @@ REQUIREMENTS = (
     Requirement("zero_steady_state_error", "zero_steady_state_error", "%", "max", LOOP, "steady_state_error",
                 "zero steady-state error"),
     Requirement("qp_failures", None, "count", "max", SCENARIO, "qp_failures", "QP failures"),
+    Requirement("complementary_peak", "complementary_peak_max", "", "max", LOOP, "complementary_peak",
+                "complementary peak Mt"),
+    Requirement("disk_margin", "disk_margin_min", "deg", "min", LOOP, "disk_margin_deg",
+                "balanced disk margin (phase)"),
+    Requirement("noise_gain", "noise_gain_max", "V/output", "max", LOOP, "noise_gain", "noise gain max |C S|"),
+    Requirement("unmodelled_dynamics", "unmodelled_dynamics", "", "max", LOOP, "unmodelled_dynamics_peak",
+                "robust stability max |W T| < 1"),
 )
 
 BY_NAME = {r.name: r for r in REQUIREMENTS}

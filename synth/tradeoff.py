@@ -32,7 +32,9 @@ VARIABLE_AMOUNTS = ("gain", "pole_radius", "time_constant")  # uncertainty sets 
 YIELD_SET = {"perturb": "gain", "amount": "20 %", "samples": 100, "seed": 0}  # when the spec has none to report
 
 # a requirement's spec field, its unit as written, and the open domain of its values
-_FIELDS = {r.field: r for r in REQUIREMENTS if r.field and r.field != "zero_steady_state_error"}
+# (a flag and a weight are no single number to sweep)
+_FIELDS = {r.field: r for r in REQUIREMENTS
+           if r.field and r.field not in ("zero_steady_state_error", "unmodelled_dynamics")}
 _DOMAIN = {"%": (0.0, 100.0), "": (1.0, math.inf)}  # fractions in (0, 100) %; Ms > 1; everything else > 0
 
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .margins import LoopMargins, loop_margins
+from .peaks import LoopPeaks, UnmodelledDynamics, loop_peaks
 from .stepinfo import StepMetrics, step_metrics
 
 __all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles"]
@@ -28,6 +29,8 @@ class LoopAnalysis:
         Unsaturated unit-step response metrics (5 % band); None when unstable.
     step_duration_s : float
         Length of the simulated step, s.
+    peaks : LoopPeaks or None
+        Mt, the balanced disk margin, the noise gain (and max |W T| when a weight was given).
     """
 
     closed_loop_poles: np.ndarray
@@ -36,6 +39,7 @@ class LoopAnalysis:
     step: StepMetrics | None
     step_duration_s: float
     steady_state: float | None
+    peaks: LoopPeaks | None = None
 
     def to_dict(self) -> dict:
         m = self.margins
@@ -50,9 +54,11 @@ class LoopAnalysis:
             "phase_crossovers": [c.to_dict() for c in m.phase_crossovers],
             "peak_sensitivity": m.peak_sensitivity,
             "peak_sensitivity_hz": m.peak_sensitivity_hz,
-            "disk_gain_margin": list(m.disk_gain_margin),
-            "disk_phase_margin_deg": m.disk_phase_margin_deg,
+            "sensitivity_disk_gain_range": list(m.sensitivity_disk_gain_range),
+            "sensitivity_disk_phase_margin_deg": m.sensitivity_disk_phase_margin_deg,
         }
+        if self.peaks is not None:
+            d.update(self.peaks.to_dict())
         if self.step is not None:
             s = self.step
             d["step"] = {"overshoot_pct": s.overshoot_pct, "rise_time_s": _fin(s.rise_time_s),
@@ -89,7 +95,7 @@ def closed_loop_poles(num_L, den_L) -> np.ndarray:
 
 
 def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0.0, math.inf),
-                 settling_band_pct: float = 5.0) -> LoopAnalysis:
+                 settling_band_pct: float = 5.0, unmodelled: UnmodelledDynamics | None = None) -> LoopAnalysis:
     """Analyse the unity negative-feedback loop of plant G and controller C.
 
     Parameters
@@ -104,6 +110,8 @@ def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0
         Identified band of the plant, Hz (crossovers outside it are flagged).
     settling_band_pct : float
         Settling band for the step metrics, % of the final value.
+    unmodelled : UnmodelledDynamics, optional
+        The weight of ``unmodelled_dynamics`` (with the top of ``band_hz``): ``peaks`` then holds max |W T|.
 
     Returns
     -------
@@ -116,6 +124,8 @@ def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0
     poles = closed_loop_poles(numL, denL)
     stable = bool(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
     margins = loop_margins(numL, denL, Ts, band_hz)
+    peaks = loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts, unmodelled,
+                       band_hz[1] if band_hz is not None else None)
     step = None
     steady = None
     dur = 0.0
@@ -136,4 +146,4 @@ def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0
         steady = float(np.sum(b) / np.sum(a_full)) if np.sum(a_full) != 0 else None
         if steady not in (None, 0.0):
             step = step_metrics(t, y, yss=steady, band_pct=settling_band_pct, target=1.0)
-    return LoopAnalysis(poles, stable, margins, step, dur, steady)
+    return LoopAnalysis(poles, stable, margins, step, dur, steady, peaks)

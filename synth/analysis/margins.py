@@ -67,9 +67,10 @@ class LoopMargins:
         Ms = max |1/(1+L)| over the grid.
     peak_sensitivity_hz : float
         Where Ms occurs, Hz.
-    disk_gain_margin : tuple of float
-        Gain interval [Ms/(Ms+1), Ms/(Ms-1)] guaranteed by Ms (factor, not dB).
-    disk_phase_margin_deg : float
+    sensitivity_disk_gain_range : tuple of float
+        Gain interval [Ms/(Ms+1), Ms/(Ms-1)] guaranteed by Ms (factor, not dB): the disk |L + 1| >= 1/Ms, not
+        the balanced disk margin (:mod:`synth.analysis.peaks`).
+    sensitivity_disk_phase_margin_deg : float
         Phase margin guaranteed by Ms, 2 asin(1/(2 Ms)), deg.
     """
 
@@ -81,8 +82,8 @@ class LoopMargins:
     phase_crossover_hz: float | None = None
     peak_sensitivity: float = float("nan")
     peak_sensitivity_hz: float = float("nan")
-    disk_gain_margin: tuple = (float("nan"), float("nan"))
-    disk_phase_margin_deg: float = float("nan")
+    sensitivity_disk_gain_range: tuple = (float("nan"), float("nan"))
+    sensitivity_disk_phase_margin_deg: float = float("nan")
     out_of_band_crossovers: int = 0
     loop_gain_top_hz: float = 0.0  # highest frequency with |L| >= 1 (the last crossover, or Nyquist if |L| >= 1 there)
 
@@ -103,8 +104,8 @@ class LoopMargins:
             "phase_crossovers": [c.to_dict() for c in self.phase_crossovers],
             "peak_sensitivity": self.peak_sensitivity,
             "peak_sensitivity_hz": self.peak_sensitivity_hz,
-            "disk_gain_margin": list(self.disk_gain_margin),
-            "disk_phase_margin_deg": self.disk_phase_margin_deg,
+            "sensitivity_disk_gain_range": list(self.sensitivity_disk_gain_range),
+            "sensitivity_disk_phase_margin_deg": self.sensitivity_disk_phase_margin_deg,
             "out_of_band_crossovers": self.out_of_band_crossovers,
             "loop_gain_top_hz": self.loop_gain_top_hz,
         }
@@ -228,6 +229,6 @@ def loop_margins(num, den, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e
         loop_gain_top_hz=top,
         crossovers=xovers, phase_crossovers=pxs, phase_margin_deg=pm, gain_crossover_hz=gc,
         gain_margin_db=gm, phase_crossover_hz=pc, peak_sensitivity=ms, peak_sensitivity_hz=ms_f,
-        disk_gain_margin=dgm, disk_phase_margin_deg=dpm,
+        sensitivity_disk_gain_range=dgm, sensitivity_disk_phase_margin_deg=dpm,
         out_of_band_crossovers=sum(1 for c in xovers if not c.in_band),
     )

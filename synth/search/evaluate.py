@@ -35,6 +35,7 @@ import numba
 import numpy as np
 
 from ..analysis.margins import frequency_grid
+from ..analysis.peaks import PEAK_NAMES, batch_peaks
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
@@ -296,6 +297,7 @@ class BatchEvaluator:
                 cols.append(Column(i, None, None, "peak_sensitivity", "max", rq.peak_sensitivity_max))
             if rq.crossover_max is not None:
                 cols.append(Column(i, None, None, "crossover", "max", rq.crossover_max))
+            cols += [Column(i, None, None, name, kind, lim) for name, kind, lim in _peak_limits(rq)]
             for sc in self.scenarios:
                 s = sc.req
                 if s.step_metrics:
@@ -333,14 +335,18 @@ class BatchEvaluator:
                 V[:, col_index[(i, None, None, "zero_steady_state_error")]] = np.where(stable, np.abs(1 - T1) * 100, np.inf)
             want = {k for k, f in (("phase_margin", rq.phase_margin_min), ("gain_margin", rq.gain_margin_min),
                                    ("peak_sensitivity", rq.peak_sensitivity_max), ("crossover", rq.crossover_max))
-                    if f is not None}
+                    if f is not None} | {name for name, _, _ in _peak_limits(rq)}
             if want:
                 f, z, Gz = self._grid(i)
-                L = resp.grid(z) * Gz[None, :]
-                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max)
+                Cz = resp.grid(z)
+                L = Cz * Gz[None, :]
+                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max, C=Cz, G=Gz,
+                                     unmodelled=rq.unmodelled_dynamics)
                 if "crossover" in want:
                     excess[i] = q["crossover_excess"]
-                bad = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None}
+                bad = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None,
+                       "complementary_peak": np.inf, "disk_margin": -np.inf, "noise_gain": np.inf,
+                       "unmodelled_dynamics": np.inf}
                 for name in want:
                     fill = bad[name]
                     V[:, col_index[(i, None, None, name)]] = q[name] if fill is None else np.where(stable, q[name], fill)
@@ -769,12 +775,33 @@ def _horner(p, x):
     return y
 
 
-def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
+def _peak_limits(rq) -> list:
+    """(name, kind, engine limit) of the closed-loop peak requirements a spec asks (:mod:`synth.analysis.peaks`).
+
+    ``unmodelled_dynamics`` holds when max |W T| < 1 strictly: its limit here is the largest double
+    below 1, so a value of exactly 1 is infeasible for the engine as for the verifier.
+    """
+    out = []
+    if rq.complementary_peak_max is not None:
+        out.append(("complementary_peak", "max", rq.complementary_peak_max))
+    if rq.disk_margin_min is not None:
+        out.append(("disk_margin", "min", rq.disk_margin_min))
+    if rq.noise_gain_max is not None:
+        out.append(("noise_gain", "max", rq.noise_gain_max))
+    if rq.unmodelled_dynamics is not None:
+        out.append(("unmodelled_dynamics", "max", float(np.nextafter(1.0, 0.0))))
+    return out
+
+
+def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None, C=None, G=None, unmodelled=None):
     """The loop requirements' values per row of L (on the grid ``f``), refined on the exact loop response.
 
     ``phase_margin``: smallest |PM| over every gain crossover, deg; ``gain_margin``: smallest |GM|
     over every phase crossover, dB; ``peak_sensitivity``: max |1/(1+L)|; ``crossover``: the
-    highest frequency with |L| >= 1, Hz (Nyquist if |L| >= 1 there). Only those in ``want``.
+    highest frequency with |L| >= 1, Hz (Nyquist if |L| >= 1 there); ``complementary_peak``,
+    ``disk_margin`` (deg), ``noise_gain``, ``unmodelled_dynamics``: :func:`synth.analysis.peaks.batch_peaks`
+    (needs the grid's controller and plant responses ``C``, ``G``, and the weight ``unmodelled``).
+    Only those in ``want``.
     """
     B = L.shape[0]
     num, den = plant.num, plant.den
@@ -858,4 +885,12 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
             s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
             c1, c2 = n1, n2
         out["peak_sensitivity"] = np.maximum(best, np.maximum(s1, s2))
+    peaks = [n for n in PEAK_NAMES if n in want]
+    if peaks:
+        def cg(rows, fq):
+            zq = np.exp(2j * np.pi * fq * Ts)
+            return resp.at(rows, zq), _horner(num, zq) / _horner(den, zq)
+        band_top = plant.band_hz[1] if plant.band_hz is not None else None
+        weight = None if unmodelled is None else (lambda fq: unmodelled.magnitude(fq, band_top))
+        out.update(batch_peaks(C, G, f, cg, peaks, weight))
     return out

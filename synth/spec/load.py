@@ -10,6 +10,7 @@ import numpy as np
 from ..errors import InputError, PlantError, SpecError
 from ..plant.library import load_plant
 from ..project import find_root, plant_folders
+from ..analysis.peaks import UnmodelledDynamics
 from ..problem import DesignProblem, ResolvedRequirements, ScenarioData, UncertaintySample
 from ..requirements import SCENARIO_FIELDS
 from ..sim.reference import ReferenceEvent as SimEvent
@@ -91,6 +92,19 @@ def _out(value, unit: str, data, loc, spath) -> float:
         raise SpecError(f"{'.'.join(map(str, loc))}: {exc}", position_of(data, loc, spath)) from None
 
 
+def _unmodelled(req, plants, named, data, spath: str):
+    """The ``unmodelled_dynamics`` weight as fractions; every plant must state the band its weight starts from."""
+    w = req.unmodelled_dynamics
+    if w is None:
+        return None
+    for pl, (nm, _) in zip(plants, named):
+        if pl.band_hz is None:
+            raise SpecError(f"unmodelled_dynamics: plant {nm} states no identified_band_hz, so the weight has no band "
+                            "to start from (add identified_band_hz to its plant file)",
+                            position_of(data, ("requirements", "unmodelled_dynamics"), spath))
+    return UnmodelledDynamics(w.in_band / 100.0, w.beyond / 100.0, float(w.from_))
+
+
 def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     """Resolve a validated spec against its plant into a :class:`DesignProblem`.
 
@@ -124,6 +138,8 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         gain_margin_min=req.gain_margin_min, peak_sensitivity_max=req.peak_sensitivity_max,
         crossover_max=req.crossover_max, tracking_error_max=te, commanded_voltage_max=req.commanded_voltage_max,
         saturated_time_max=req.saturated_time_max, step_metrics=True,
+        complementary_peak_max=req.complementary_peak_max, disk_margin_min=req.disk_margin_min,
+        noise_gain_max=req.noise_gain_max, unmodelled_dynamics=_unmodelled(req, plants, named, data, spath),
     )
     total = 0
     scenarios = []

@@ -34,6 +34,37 @@ class Actuator(StrictModel):
         return self
 
 
+class UnmodelledDynamicsWeight(StrictModel):
+    """The relative size of what the model lacks: |W| = in_band up to the top f_b of the plant's identified band,
+    beyond from ``from`` x f_b on, log-linear in between (robust stability: max |W T| < 1)."""
+
+    in_band: Percent = Field(description="|W| in the identified band, e.g. '20 %'")
+    beyond: Percent = Field(description="|W| from `from` times the top of the band on, e.g. '200 %'")
+    from_: float = Field(alias="from", description="where `beyond` is reached, a multiple (> 1) of the top of the "
+                         "identified band, e.g. 2")
+
+    @field_validator("in_band", "beyond")
+    @classmethod
+    def _level(cls, v):
+        if not v > 0:
+            raise ValueError("a weight level must be positive")
+        return v
+
+    @field_validator("from_")
+    @classmethod
+    def _from(cls, v):
+        if not v > 1:
+            raise ValueError(f"from must exceed 1 (a multiple of the top of the identified band), found {v:g}")
+        return v
+
+    @model_validator(mode="after")
+    def _rising(self):
+        if self.beyond < self.in_band:
+            raise ValueError(f"beyond ({self.beyond:g} %) is below in_band ({self.in_band:g} %): what a model lacks "
+                             "grows above the band it was identified in")
+        return self
+
+
 class Requirements(StrictModel):
     """Requirements; step metrics by STEPSPECS, margins over every crossover."""
 
@@ -54,9 +85,17 @@ class Requirements(StrictModel):
         default=None, description="largest |commanded| (pre-saturation) voltage of any scenario, V")
     saturated_time_max: Seconds | None = Field(
         default=None, description="longest total time a scenario may spend with the voltage at a limit, s")
+    complementary_peak_max: float | None = Field(default=None, gt=0, description="largest |L/(1+L)| (Mt), "
+                                                 "dimensionless; e.g. 1.3")
+    disk_margin_min: Degrees | None = Field(default=None, description="smallest balanced disk margin, as its phase "
+                                            "2 atan(alpha/2), deg; e.g. '30 deg'")
+    noise_gain_max: float | None = Field(default=None, gt=0, description="largest |C/(1+L)|, V per unit of the "
+                                         "plant's output (a plain number); e.g. 50")
+    unmodelled_dynamics: UnmodelledDynamicsWeight | None = Field(
+        default=None, description="robust stability against multiplicative unmodelled dynamics: max |W T| < 1")
 
     @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "phase_margin_min",
-                     "gain_margin_min", "commanded_voltage_max", "crossover_max")
+                     "gain_margin_min", "commanded_voltage_max", "crossover_max", "disk_margin_min")
     @classmethod
     def _positive(cls, v):
         if v is not None and v <= 0:
@@ -77,7 +116,7 @@ class Requirements(StrictModel):
             raise ValueError("settling band must be between 0 and 100 %")
         return v
 
-    @field_validator("phase_margin_min")
+    @field_validator("phase_margin_min", "disk_margin_min")
     @classmethod
     def _pm(cls, v):
         if v is not None and v >= 180:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..analysis.loop import LoopAnalysis, analyze_loop
+from ..analysis.peaks import LoopPeaks
 from ..analysis.stepinfo import step_metrics
 from ..families.base import Design
 from ..jsonio import to_plain
@@ -132,7 +133,9 @@ class Verification:
         m = self.loop.margins
         d = m.to_dict()
         d["min_abs_phase_margin_deg"] = _j(m.min_abs_phase_margin_deg)
-        d["disk_phase_margin_deg"] = _j(m.disk_phase_margin_deg)
+        d["sensitivity_disk_phase_margin_deg"] = _j(m.sensitivity_disk_phase_margin_deg)
+        if self.loop.peaks is not None:  # Mt, the balanced disk margin, the noise gain: reported for every design
+            d.update(self.loop.peaks.to_dict())
         d["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles]
         # one definition of stability: the full closed-loop realisation (see closed_loop_stable)
         d["stable"] = next((r.passed for r in self.frequency_requirements if r.name == "closed_loop_stable"),
@@ -148,7 +151,40 @@ def _member_frequency(name: str, v: "Verification") -> dict:
     return {"plant": name, "min_abs_phase_margin_deg": _j(m.min_abs_phase_margin_deg),
             "gain_crossover_hz": m.gain_crossover_hz, "crossovers": m.to_dict().get("crossovers"),
             "stable": next((r.passed for r in v.frequency_requirements if r.name == "closed_loop_stable"), v.loop.stable),
-            "passed": v.passed}
+            "passed": v.passed, **(v.loop.peaks.to_dict() if v.loop.peaks is not None else {})}
+
+
+def peak_requirements(req, pk: LoopPeaks, stable: bool, out_unit: str) -> list:
+    """The verdicts of ``complementary_peak_max``, ``disk_margin_min``, ``noise_gain_max`` and ``unmodelled_dynamics``.
+
+    An unstable loop fails each with the worst value (inf, or -inf for the disk margin), as Ms does.
+    ``unmodelled_dynamics`` holds when max |W T| < 1 (strict: robust stability for every |Delta| <= 1).
+    """
+    out = []
+    if req.complementary_peak_max is not None:
+        v = pk.complementary_peak if stable else math.inf
+        out.append(RequirementResult("complementary_peak", req.complementary_peak_max, float(v),
+                                     bool(stable and v <= req.complementary_peak_max), "", "max", None,
+                                     f"max |L/(1+L)| over (0, Nyquist], at {pk.complementary_peak_hz:.4g} Hz"))
+    if req.disk_margin_min is not None:
+        v = pk.disk_margin_deg if stable else -math.inf
+        lo, hi = pk.disk_margin_gain_db
+        out.append(RequirementResult("disk_margin", req.disk_margin_min, float(v),
+                                     bool(stable and v >= req.disk_margin_min), "deg", "min", None,
+                                     f"balanced disk margin alpha = 1/max |(S - T)/2| = {pk.disk_margin_alpha:.4g} at "
+                                     f"{pk.disk_margin_hz:.4g} Hz: phase 2 atan(alpha/2), gain [{lo:.3g}, {hi:.3g}] dB"))
+    if req.noise_gain_max is not None:
+        v = pk.noise_gain if stable else math.inf
+        out.append(RequirementResult("noise_gain", req.noise_gain_max, float(v),
+                                     bool(stable and v <= req.noise_gain_max), f"V/{out_unit}", "max", None,
+                                     f"max |C/(1+L)| over (0, Nyquist], at {pk.noise_gain_hz:.4g} Hz"))
+    if req.unmodelled_dynamics is not None:
+        v = pk.unmodelled_peak if stable else math.inf
+        w = pk.unmodelled_weight
+        out.append(RequirementResult("unmodelled_dynamics", 1.0, float(v), bool(stable and v < 1.0), "", "max", None,
+                                     f"max |W T| < 1, at {pk.unmodelled_peak_hz:.4g} Hz; |W| {w['in_band_pct']:g} % up "
+                                     f"to {w['band_top_hz']:g} Hz, {w['beyond_pct']:g} % from {w['from']:g} x that"))
+    return out
 
 
 _SCENARIO_DETAIL = {"tracking_error": "max |r - y| from the first reference event",
@@ -238,7 +274,8 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
     plant = problem.plant
     unit = plant.output_unit
     loop = analyze_loop(plant.num, plant.den, design.num, design.den, plant.Ts, plant.band_hz,
-                        settling_band_pct=problem.requirements.settling_band)
+                        settling_band_pct=problem.requirements.settling_band,
+                        unmodelled=problem.requirements.unmodelled_dynamics)
     req = problem.requirements
     freq = []
     # internal stability from the full closed-loop realisation (observer and hidden modes included)
@@ -270,6 +307,7 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
         top = loop.margins.loop_gain_top_hz
         freq.append(RequirementResult("crossover", req.crossover_max, float(top), bool(top <= req.crossover_max), "Hz",
                                       "max", None, "highest frequency at which |L| >= 1 (last gain crossover)"))
+    freq += peak_requirements(req, loop.peaks, stable, unit)
     if req.zero_steady_state_error:
         if stable:
             T1 = float((Cy @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl)).item() + Dyr)

@@ -64,9 +64,9 @@ def test_margin_of_known_loop_by_hand():
     assert m.gain_margin_db == pytest.approx(20 * np.log10(2 / k), abs=1e-9)
 
 
-def test_disk_margin_from_peak_sensitivity():
+def test_sensitivity_disk_from_peak_sensitivity():
     m = loop_margins([0.5], [1, -1], 1.0)
     ms = m.peak_sensitivity
-    assert m.disk_gain_margin[1] == pytest.approx(ms / (ms - 1))
-    assert m.disk_phase_margin_deg == pytest.approx(np.degrees(2 * np.arcsin(1 / (2 * ms))))
-    assert m.disk_phase_margin_deg <= m.min_abs_phase_margin_deg + 1e-9
+    assert m.sensitivity_disk_gain_range[1] == pytest.approx(ms / (ms - 1))
+    assert m.sensitivity_disk_phase_margin_deg == pytest.approx(np.degrees(2 * np.arcsin(1 / (2 * ms))))
+    assert m.sensitivity_disk_phase_margin_deg <= m.min_abs_phase_margin_deg + 1e-9

@@ -45,7 +45,9 @@ Requirements and metrics (README definitions, re-derived here)
   max): the highest frequency in (0, Nyquist] with |L| >= 1 (last gain crossover; Nyquist when
   |L(-1)| >= 1; 0 when |L| < 1 everywhere), also ``verification.frequency.loop_gain_top_hz``;
   ``zero_steady_state_error``: |1 - T(1)| * 100 <= 1e-6 %, its certificate limit 1e-6.  Multi-plant
-  certificates carry them per plant (``plant``).
+  certificates carry them per plant (``plant``).  ``complementary_peak`` (Mt), ``disk_margin`` (balanced),
+  ``noise_gain`` (max |C S|) and ``unmodelled_dynamics`` (max |W T| < 1), and the frequency section's fields
+  of the same names, are re-derived in ``loop_peaks.py`` (checked where a certificate has them).
 * Uncertainty sets: members are checked to belong to their set; ``design_corners: true`` (gain,
   pole_radius) adds the design samples ``<plant>~<perturb>[lo]x<1 - amount>`` and ``[hi]x<1 + amount>``
   (:func:`design_corner`); every member's loop requirements are recomputed against its summary
@@ -106,6 +108,7 @@ from __future__ import annotations
 import copy
 import csv
 import hashlib
+import importlib.util
 import json
 import math
 import os
@@ -116,6 +119,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+# Mt, the balanced disk margin, the noise gain and max |W T|: re-derived in the sibling module (loaded by path, as
+# benchmarks/reference loads this file)
+_LP_SPEC = importlib.util.spec_from_file_location("_independent_loop_peaks", Path(__file__).with_name("loop_peaks.py"))
+loop_peaks = importlib.util.module_from_spec(_LP_SPEC)
+_LP_SPEC.loader.exec_module(loop_peaks)
 
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
@@ -555,10 +564,12 @@ GLOBAL_REQ_KEYS = {"overshoot_max": "%", "undershoot_max": "%", "rise_time_max":
                    "zero_steady_state_error": None, "phase_margin_min": "deg", "gain_margin_min": "dB",
                    "tracking_error_max": "out", "commanded_voltage_max": "V", "saturated_time_max": "s",
                    "peak_sensitivity_max": "1", "crossover_max": "Hz"}
+GLOBAL_REQ_KEYS.update(loop_peaks.SPEC_KEYS)
 SSE_RESOLUTION_PCT = 1e-6       # zero_steady_state_error holds when |1 - T(1)| <= 1e-6 % (its certificate limit)
 # loop requirements of the spec: requirement name -> (limit key, kind)
 LOOP_REQ_KEYS = {"phase_margin": ("phase_margin_min", "min"), "gain_margin": ("gain_margin_min", "min"),
                  "peak_sensitivity": ("peak_sensitivity_max", "max"), "crossover": ("crossover_max", "max")}
+LOOP_REQ_KEYS.update(loop_peaks.LOOP_REQ_KEYS)
 SCEN_REQ_KEYS = {"overshoot_max": "%", "undershoot_max": "%", "rise_time_max": "s", "settling_time_max": "s", "tracking_error_max": "out",
                  "commanded_voltage_max": "V", "saturated_time_max": "s", "step_metrics": None}
 
@@ -3136,6 +3147,7 @@ def loop_requirements(pm: PlantModel, ctrl: Controller, c: dict, spec: SpecData,
     if lim.get("crossover_max") is not None:
         v = mg["loop_gain_top_hz"]
         reqs["crossover"] = (v, lim["crossover_max"], "max", bool(v <= lim["crossover_max"]))
+    reqs.update(loop_peaks.requirements(pm, c, lim, stable))   # Mt, disk margin, noise gain, max |W T|
     if lim.get("zero_steady_state_error"):
         if stable:
             T1 = float(C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D)
@@ -3207,6 +3219,7 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
                 unexcused.append(f"{where}: {nm} (omitted)")
     if is_nominal:
         _compare_margins(cx, where, mg, freq)
+        loop_peaks.compare(cx, where, pm, c, freq, spec.limits)
         if "stable" in freq:
             cx.equal(where, "stable", stable, freq["stable"])
         if freq.get("closed_loop_poles"):
@@ -3215,6 +3228,7 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
         _compare_margins(cx, where, mg, member, keys=("crossovers", "min_abs_phase_margin_deg", "gain_crossover_hz",
                                                       "peak_sensitivity", "peak_sensitivity_hz", "loop_gain_top_hz",
                                                       "phase_crossovers", "gain_margin_db", "phase_margin_deg"))
+        loop_peaks.compare(cx, where, pm, c, member, spec.limits)
         if "stable" in member:
             cx.equal(where, "member stable", stable, member["stable"])
     return ok
@@ -3223,7 +3237,8 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
 def _compare_margins(cx: _Ctx, where: str, mg: dict, cf: dict, keys=None) -> None:
     keys = keys or ("crossovers", "phase_crossovers", "phase_margin_deg", "gain_crossover_hz", "gain_margin_db",
                     "phase_crossover_hz", "min_abs_phase_margin_deg", "out_of_band_crossovers", "peak_sensitivity",
-                    "peak_sensitivity_hz", "disk_gain_margin", "disk_phase_margin_deg", "loop_gain_top_hz")
+                    "peak_sensitivity_hz", "disk_gain_margin", "disk_phase_margin_deg", "loop_gain_top_hz",
+                    "sensitivity_disk_gain_range", "sensitivity_disk_phase_margin_deg")  # the Ms pair, old or new name
     for k in keys:
         if k not in cf:
             continue
@@ -3252,9 +3267,10 @@ def _compare_margins(cx: _Ctx, where: str, mg: dict, cf: dict, keys=None) -> Non
                 cx.close(where, f"phase_crossovers[{i}].hz", a["hz"], b["hz"], stat="phase crossover hz")
                 cx.close(where, f"phase_crossovers[{i}].gain_margin_db", a["gain_margin_db"], b["gain_margin_db"],
                          rtol=0, atol=1e-6, stat="phase crossover GM dB")
-        elif k in ("disk_gain_margin", "disk_phase_margin_deg"):
+        elif k in ("disk_gain_margin", "disk_phase_margin_deg", "sensitivity_disk_gain_range",
+                   "sensitivity_disk_phase_margin_deg"):
             ms = mg["peak_sensitivity"]
-            if k == "disk_gain_margin":
+            if k in ("disk_gain_margin", "sensitivity_disk_gain_range"):
                 mine = [ms / (ms + 1), (ms / (ms - 1)) if ms > 1 else math.inf]
                 for i in range(2):
                     cx.close(where, f"{k}[{i}]", mine[i], cf[k][i], stat=k)

@@ -1,0 +1,341 @@
+"""Closed-loop peaks of a discrete loop over (0, Nyquist]: Mt, the balanced disk margin, the noise gain, max |W T|.
+
+With the loop broken at the plant input, L = C G (C the feedback path, u = -C y_m), and
+
+* S = 1 / (1 + L), T = L / (1 + L);
+* Mt = max |T| (``complementary_peak``);
+* the balanced (skew 0) disk margin alpha = 1 / max |(S - T) / 2|: every gain and phase change of
+  the loop inside the disk of the complex factors (1 + d (1 - 0) / 2) / (1 - d (1 + 0) / 2),
+  |d| < alpha, keeps it stable. Its phase margin is 2 atan(alpha / 2) (deg) and its gain range
+  [(1 - alpha/2) / (1 + alpha/2), (1 + alpha/2) / (1 - alpha/2)] (in dB; the upper end infinite
+  when alpha >= 2);
+* the noise gain max |C S| (V per output unit): how much of the measurement noise reaches the
+  voltage at its worst frequency;
+* max |W T| for a multiplicative weight W(f) of unmodelled dynamics: the loop stays stable for
+  every plant G (1 + Delta W), |Delta| <= 1, when it is below 1 (and the nominal loop is stable).
+
+Each closed-loop function is evaluated as a ratio of polynomials over the closed-loop
+characteristic polynomial den_C den_G + num_C num_G, so a pole of C or G on the unit circle (an
+integrator at z = 1) costs nothing. The grid is :func:`synth.analysis.margins.frequency_grid`
+(log and linear to the Nyquist frequency, thickened at the poles and zeros of L), thickened at
+the closed-loop poles as well (where |T| and |S| peak); its largest local maxima are refined by
+bounded scalar maximisation between their grid neighbours.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..jsonio import to_plain
+from .margins import frequency_grid
+
+__all__ = ["UnmodelledDynamics", "LoopPeaks", "loop_peaks", "disk_margin_from_alpha", "REFINED_PEAKS", "PEAK_NAMES",
+           "closed_loop_magnitude", "batch_peaks"]
+
+REFINED_PEAKS = 4  # local maxima of the grid refined per quantity: a second resonance may overtake the first
+
+
+@dataclass(frozen=True)
+class UnmodelledDynamics:
+    """Relative size of the dynamics the model lacks, as a multiplicative weight over frequency.
+
+    Attributes
+    ----------
+    in_band : float
+        |W| up to the top of the identified band, fraction (0.2 for 20 %).
+    beyond : float
+        |W| from ``from_factor`` times the top of the band on, fraction.
+    from_factor : float
+        Where ``beyond`` is reached, as a multiple (> 1) of the top of the band; between the two,
+        log |W| is linear in log f.
+    """
+
+    in_band: float
+    beyond: float
+    from_factor: float
+
+    def magnitude(self, f, band_top_hz: float) -> np.ndarray:
+        """|W(f)| at frequencies ``f`` (Hz) for a plant identified up to ``band_top_hz`` (Hz); dimensionless."""
+        f = np.asarray(f, float)
+        with np.errstate(all="ignore"):
+            t = (np.log(f) - math.log(band_top_hz)) / math.log(self.from_factor)
+        t = np.clip(np.nan_to_num(t, nan=0.0, neginf=0.0, posinf=1.0), 0.0, 1.0)
+        return np.exp(math.log(self.in_band) + t * (math.log(self.beyond) - math.log(self.in_band)))
+
+    def to_dict(self, band_top_hz: float) -> dict:
+        return {"in_band_pct": 100.0 * self.in_band, "beyond_pct": 100.0 * self.beyond, "from": self.from_factor,
+                "band_top_hz": band_top_hz}
+
+
+def disk_margin_from_alpha(alpha: float) -> tuple:
+    """The balanced disk margin's phase margin (deg) and gain range (dB, [lo, hi]) from its size ``alpha``.
+
+    Parameters
+    ----------
+    alpha : float
+        1 / max |(S - T) / 2|, dimensionless.
+
+    Returns
+    -------
+    deg : float
+        2 atan(alpha / 2), deg.
+    gain_db : tuple of float
+        20 log10 of (1 - alpha/2) / (1 + alpha/2) and (1 + alpha/2) / (1 - alpha/2), dB; (-inf, inf)
+        when alpha >= 2 (the disk holds 0 and infinity).
+    """
+    if not alpha >= 0:  # NaN: no margin
+        return math.nan, (math.nan, math.nan)
+    deg = math.degrees(2.0 * math.atan(alpha / 2.0)) if math.isfinite(alpha) else 180.0
+    if alpha >= 2.0:
+        return deg, (-math.inf, math.inf)
+    hi = 20.0 * math.log10((1.0 + alpha / 2.0) / (1.0 - alpha / 2.0))
+    return deg, (-hi, hi)
+
+
+@dataclass(frozen=True)
+class LoopPeaks:
+    """Closed-loop peaks of one loop (see the module docstring), each with the frequency where it binds.
+
+    Attributes
+    ----------
+    complementary_peak : float
+        Mt = max |T|, dimensionless.
+    complementary_peak_hz : float
+        Where, Hz.
+    disk_margin_alpha : float
+        Balanced disk margin, 1 / max |(S - T)/2|, dimensionless.
+    disk_margin_deg : float
+        Its phase margin 2 atan(alpha/2), deg.
+    disk_margin_gain_db : tuple of float
+        Its gain range [lo, hi], dB.
+    disk_margin_hz : float
+        Where |(S - T)/2| peaks, Hz.
+    noise_gain : float
+        max |C S|, V per output unit.
+    noise_gain_hz : float
+        Where, Hz.
+    unmodelled_peak : float or None
+        max |W T| (None without a weight), dimensionless.
+    unmodelled_peak_hz : float or None
+        Where, Hz.
+    unmodelled_weight : dict or None
+        The weight it was computed with (levels in %, ``from``, the band's top in Hz).
+    """
+
+    complementary_peak: float
+    complementary_peak_hz: float
+    disk_margin_alpha: float
+    disk_margin_deg: float
+    disk_margin_gain_db: tuple
+    disk_margin_hz: float
+    noise_gain: float
+    noise_gain_hz: float
+    unmodelled_peak: float | None = None
+    unmodelled_peak_hz: float | None = None
+    unmodelled_weight: dict | None = None
+
+    def to_dict(self) -> dict:
+        d = {"complementary_peak": self.complementary_peak, "complementary_peak_hz": self.complementary_peak_hz,
+             "disk_margin_alpha": self.disk_margin_alpha, "disk_margin_deg": self.disk_margin_deg,
+             "disk_margin_gain_db": list(self.disk_margin_gain_db), "disk_margin_hz": self.disk_margin_hz,
+             "noise_gain": self.noise_gain, "noise_gain_hz": self.noise_gain_hz}
+        if self.unmodelled_peak is not None:
+            d["unmodelled_dynamics_peak"] = self.unmodelled_peak
+            d["unmodelled_dynamics_hz"] = self.unmodelled_peak_hz
+            d["unmodelled_dynamics_weight"] = self.unmodelled_weight
+        return to_plain(d)
+
+
+def _aligned_sum(a, b) -> np.ndarray:
+    n = max(len(a), len(b))
+    out = np.zeros(n)
+    out[n - len(a):] += a
+    out[n - len(b):] += b
+    return out
+
+
+def _peak(mag, f, grid_values) -> tuple:
+    """Largest value of ``mag(f)`` over the grid ``f``: its largest local maxima refined between their neighbours."""
+    v = np.where(np.isfinite(grid_values), grid_values, np.inf)
+    k = int(np.argmax(v))
+    best, where = float(v[k]), float(f[k])
+    if not math.isfinite(best):
+        return best, where
+    left = np.concatenate([[True], v[1:] >= v[:-1]])
+    right = np.concatenate([v[:-1] >= v[1:], [True]])
+    cand = np.flatnonzero(left & right)
+    cand = cand[np.argsort(-v[cand], kind="stable")][:REFINED_PEAKS]
+    for i in cand:
+        lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
+        if hi > lo:
+            res = minimize_scalar(lambda x: -float(mag(np.array([x]))[0]), bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 1e-10})
+            if math.isfinite(res.fun) and -res.fun > best:
+                best, where = float(-res.fun), float(res.x)
+    return best, where
+
+
+def loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, unmodelled: UnmodelledDynamics | None = None,
+               band_top_hz: float | None = None, f_min: float = 1e-4) -> LoopPeaks:
+    """Mt, the balanced disk margin, the noise gain and (with a weight) max |W T| of the loop L = C G.
+
+    Parameters
+    ----------
+    plant_num, plant_den : array_like
+        Plant G(z), descending powers of z (output unit per V).
+    ctrl_num, ctrl_den : array_like
+        Feedback path C(z), descending powers of z (V per output unit).
+    Ts : float
+        Sample time, s.
+    unmodelled : UnmodelledDynamics, optional
+        The weight W of ``unmodelled_dynamics``; needs ``band_top_hz``.
+    band_top_hz : float, optional
+        Top of the plant's identified band, Hz.
+    f_min : float
+        Lowest frequency searched, Hz.
+
+    Returns
+    -------
+    LoopPeaks
+    """
+    nC, dC = np.atleast_1d(np.asarray(ctrl_num, float)), np.atleast_1d(np.asarray(ctrl_den, float))
+    nG, dG = np.atleast_1d(np.asarray(plant_num, float)), np.atleast_1d(np.asarray(plant_den, float))
+    numL, denL = np.polymul(nC, nG), np.polymul(dC, dG)
+    char = _aligned_sum(denL, numL)  # the closed-loop characteristic polynomial
+    nyq = 0.5 / Ts
+    f = frequency_grid(Ts, numL, denL, f_min=f_min)
+    parts = [f]
+    for r in np.roots(np.trim_zeros(char, "f")) if np.count_nonzero(char) > 1 else []:
+        if r != 0 and np.isfinite(r):
+            fr = abs(np.angle(r)) / (2 * np.pi * Ts)
+            bw = max(abs(1 - abs(r)) / (2 * np.pi * Ts), 1e-4)
+            if f_min < fr <= nyq:
+                parts.append(np.clip(fr + bw * np.linspace(-8, 8, 161), f_min, nyq))
+    if unmodelled is not None and band_top_hz is not None:
+        # the weight's corners: log |W| bends there, so a peak of |W T| may sit on one
+        parts.append(np.array([x for x in (band_top_hz, unmodelled.from_factor * band_top_hz) if f_min < x <= nyq]))
+    f = np.unique(np.concatenate(parts))
+    diff_ = _aligned_sum(denL, -numL)
+    noise = np.polymul(nC, dG)
+
+    def ratio(p):
+        def mag(x):
+            z = np.exp(2j * np.pi * np.asarray(x, float) * Ts)
+            with np.errstate(all="ignore"):
+                return np.abs(np.polyval(p, z) / np.polyval(char, z))
+        return mag
+
+    t_mag = ratio(numL)
+    d_mag = lambda x: 0.5 * ratio(diff_)(x)  # noqa: E731  |(S - T)/2| = |den_L - num_L| / (2 |char|)
+    n_mag = ratio(noise)
+    mt, mt_f = _peak(t_mag, f, t_mag(f))
+    dm, dm_f = _peak(d_mag, f, d_mag(f))
+    ng, ng_f = _peak(n_mag, f, n_mag(f))
+    alpha = 1.0 / dm if dm > 0 else math.inf
+    deg, gain = disk_margin_from_alpha(alpha)
+    up = up_f = wd = None
+    if unmodelled is not None:
+        if band_top_hz is None:
+            raise ValueError("unmodelled_dynamics needs the plant's identified band")
+        w_mag = lambda x: unmodelled.magnitude(x, band_top_hz) * t_mag(x)  # noqa: E731
+        up, up_f = _peak(w_mag, f, w_mag(f))
+        wd = unmodelled.to_dict(band_top_hz)
+    return LoopPeaks(mt, mt_f, alpha, deg, gain, dm_f, ng, ng_f, up, up_f, wd)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the synthesis engine's batched form: many controllers on one plant's fixed grid
+# ---------------------------------------------------------------------------------------------------------------
+PEAK_NAMES = ("complementary_peak", "disk_margin", "noise_gain", "unmodelled_dynamics")  # requirement names
+_FLOAT_MAX = float(np.finfo(float).max)
+
+
+def closed_loop_magnitude(name: str, C, G, W=None) -> np.ndarray:
+    """|T|, |(S - T)/2|, |C S| or |W T| (``name`` one of PEAK_NAMES) from C(z) and G(z) at the same points.
+
+    Written in 1/L (or 1/C) where |L| (|C|) exceeds 1, so a pole of C or G near the unit circle
+    gives its limit (T -> 1, (S - T)/2 -> -1/2, C S -> 1/G) instead of inf/inf; a non-finite
+    result is the largest float (inf) or inf (NaN), as the engine's Ms reads it.
+    """
+    C = np.asarray(C, complex)
+    L = C * G
+    with np.errstate(all="ignore"):
+        big = np.abs(L) > 1.0
+        if name in ("complementary_peak", "unmodelled_dynamics"):
+            v = np.where(big, 1.0 / (1.0 + 1.0 / L), L / (1.0 + L))
+        elif name == "disk_margin":
+            v = np.where(big, (1.0 / L - 1.0) / (2.0 * (1.0 / L + 1.0)), (1.0 - L) / (2.0 * (1.0 + L)))
+        elif name == "noise_gain":
+            v = np.where(np.abs(C) > 1.0, 1.0 / (1.0 / C + G), C / (1.0 + L))
+        else:
+            raise ValueError(f"no closed-loop peak named {name!r}")
+        v = np.abs(v)
+        if W is not None:
+            v = v * W
+    v = np.asarray(v, float)
+    v[v == np.inf] = _FLOAT_MAX
+    v[np.isnan(v)] = np.inf
+    return v
+
+
+def batch_peaks(Cg, Gg, f, at, names, weight=None, iters: int = 30) -> dict:
+    """The requirement values of ``names`` (PEAK_NAMES) for every row of a batch, on a grid refined by golden section.
+
+    Parameters
+    ----------
+    Cg : ndarray (B, F)
+        C(z) of every controller on the grid.
+    Gg : ndarray (F,)
+        G(z) on the grid.
+    f : ndarray (F,)
+        The grid, Hz.
+    at : callable
+        ``at(rows, fq) -> (C, G)`` at frequencies ``fq[i]`` (Hz) for controller ``rows[i]``.
+    names : iterable of str
+    weight : callable, optional
+        ``weight(fq) -> |W|`` (dimensionless), for ``unmodelled_dynamics``.
+    iters : int
+        Golden-section steps between the grid neighbours of each row's largest sample (as the engine's Ms).
+
+    Returns
+    -------
+    dict
+        name -> ndarray (B,): Mt, the disk margin's phase 2 atan(alpha/2) in deg, the noise gain
+        (V per output unit), max |W T|.
+    """
+    B = Cg.shape[0]
+    rows = np.arange(B)
+    g = (np.sqrt(5) - 1) / 2
+    out = {}
+    for name in names:
+        Wg = weight(f)[None, :] if name == "unmodelled_dynamics" else None
+        V = closed_loop_magnitude(name, Cg, Gg[None, :], Wg)
+        k = np.argmax(V, axis=1)
+        a = f[np.maximum(k - 1, 0)]
+        b = f[np.minimum(k + 1, f.size - 1)]
+        best = V[rows, k]
+
+        def val(x, name=name):
+            C, G = at(rows, x)
+            return closed_loop_magnitude(name, C, G, weight(x) if name == "unmodelled_dynamics" else None)
+        c1, c2 = b - g * (b - a), a + g * (b - a)
+        s1, s2 = val(c1), val(c2)
+        for _ in range(iters):
+            best = np.maximum(best, np.maximum(s1, s2))
+            left = s1 > s2  # the peak lies in [a, c2]
+            b = np.where(left, c2, b)
+            a = np.where(left, a, c1)
+            n1 = np.where(left, b - g * (b - a), c2)
+            n2 = np.where(left, c1, a + g * (b - a))
+            fx = val(np.where(left, n1, n2))
+            s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
+            c1, c2 = n1, n2
+        peak = np.maximum(best, np.maximum(s1, s2))
+        if name == "disk_margin":
+            with np.errstate(all="ignore"):
+                peak = np.degrees(2.0 * np.arctan(0.5 / peak))  # alpha / 2 = 1 / (2 max |(S - T)/2|)
+        out[name] = peak
+    return out
