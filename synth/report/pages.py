@@ -5,7 +5,7 @@ import html
 import math
 from pathlib import Path
 
-__all__ = ["requirements_rows", "report_markdown", "report_html", "index_html"]
+__all__ = ["requirements_rows", "report_markdown", "report_html", "index_html", "loop_peaks_text"]
 
 
 def _f(x, nd=4):
@@ -28,6 +28,22 @@ def requirements_rows(cert: dict) -> list[dict]:
     for r in cert["verification"]["frequency"]["requirements"]:
         rows.append({"where": "loop", **r})
     return rows
+
+
+def loop_peaks_text(cert: dict) -> str | None:
+    """One sentence on the loop's closed-loop peaks (Mt, balanced disk margin, noise gain), or None when absent."""
+    fr = cert["verification"]["frequency"]
+    if "complementary_peak" not in fr:
+        return None  # a certificate written before they were reported
+    lo, hi = fr["disk_margin_gain_db"]
+    out = (f"Loop peaks: Mt = max |T| = {_f(fr['complementary_peak'])} at {_f(fr['complementary_peak_hz'])} Hz; "
+           f"balanced disk margin alpha = {_f(fr['disk_margin_alpha'])} (phase +/- {_f(fr['disk_margin_deg'])} deg, "
+           f"gain {_f(lo, 3)} to {_f(hi, 3)} dB) at {_f(fr['disk_margin_hz'])} Hz; noise gain max |C S| = "
+           f"{_f(fr['noise_gain'])} V per output unit at {_f(fr['noise_gain_hz'])} Hz")
+    if "unmodelled_dynamics_peak" in fr:
+        out += (f"; unmodelled dynamics max |W T| = {_f(fr['unmodelled_dynamics_peak'])} at "
+                f"{_f(fr['unmodelled_dynamics_hz'])} Hz (robust stability needs < 1)")
+    return out + "."
 
 
 def _verdict(r):
@@ -61,6 +77,8 @@ def report_markdown(cert: dict, images: list[str]) -> str:
     for r in requirements_rows(cert):
         lines.append(f"| {r['where']} | {r['name']} | {_bound(r)} | {_f(r['value'])} | {_f(r['slack'])} | "
                      f"{r['unit']} | {_verdict(r)} |")
+    if loop_peaks_text(cert):
+        lines += ["", loop_peaks_text(cert)]
     lines += ["", "## Settling against the physical limit", "",
               "| scenario | step | settling (s) | shortest possible (s) | multiple |", "|---|---|---|---|---|"]
     for sc in cert["verification"]["scenarios"]:
@@ -105,6 +123,8 @@ def report_html(cert: dict, images: list[str]) -> str:
                      f"<td>{_f(r['slack'])}</td><td>{e(r['unit'])}</td>"
                      f"<td class='{'pass' if r['passed'] else 'fail'}'>{_verdict(r)}</td></tr>")
     parts.append("</table>")
+    if loop_peaks_text(cert):
+        parts.append(f"<p id='loop-peaks'>{e(loop_peaks_text(cert))}</p>")
     parts.append("<h2>Settling against the physical limit</h2><table id='limits'><tr><th>scenario</th><th>step</th>"
                  "<th>settling (s)</th><th>shortest possible (s)</th><th>multiple</th></tr>")
     for sc in cert["verification"]["scenarios"]:

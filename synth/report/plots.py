@@ -164,6 +164,7 @@ def _bode_plot(cert, plant, out: Path):
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.semilogx(f, 20 * np.log10(np.abs(L)), "C0")
     a1.axhline(0, color="k", lw=0.6)
+    _unmodelled_bound(a1, f, L, fr)
     a2.semilogx(f, wrapped_phase_deg(L), "C0")
     a2.set_ylim(-365, 5)
     for ax in (a1, a2):
@@ -184,11 +185,24 @@ def _bode_plot(cert, plant, out: Path):
     a1.set_ylabel("|L| (dB)")
     a2.set_ylabel("phase of L (deg)")
     a2.set_xlabel("frequency (Hz)")
-    if plant.band_hz is not None:  # the band is the only labelled artist: no band, no legend
+    if plant.band_hz is not None or "unmodelled_dynamics_weight" in fr:  # no labelled artist, no legend
         a1.legend(fontsize=7)
     a1.set_title("loop L = C G: every gain crossover marked (red: outside the identified band)", fontsize=9)
     fig.subplots_adjust(left=0.11, right=0.97, top=0.94, bottom=0.09, hspace=0.12)
     return _png(fig)
+
+
+def _unmodelled_bound(ax, f, L, fr) -> None:
+    """|T| against 1/|W| (dB) when the spec asks unmodelled_dynamics: robust stability is |T| below 1/|W| everywhere."""
+    w = fr.get("unmodelled_dynamics_weight")
+    if not w:
+        return
+    from ..analysis.peaks import UnmodelledDynamics
+    W = UnmodelledDynamics(w["in_band_pct"] / 100, w["beyond_pct"] / 100, w["from"]).magnitude(f, w["band_top_hz"])
+    with np.errstate(all="ignore"):
+        T = np.abs(L / (1 + L))
+    ax.semilogx(f, 20 * np.log10(T), "C4", lw=1.0, label="|T| = |L/(1+L)|")
+    ax.semilogx(f, -20 * np.log10(W), "C3", ls=":", lw=1.2, label="1/|W| (unmodelled dynamics)")
 
 
 def _nyquist_plot(cert, plant, out: Path):

@@ -92,14 +92,14 @@ def _out(value, unit: str, data, loc, spath) -> float:
         raise SpecError(f"{'.'.join(map(str, loc))}: {exc}", position_of(data, loc, spath)) from None
 
 
-def _unmodelled(req, plants, named, data, spath: str):
+def _unmodelled(req, plants, data, spath: str):
     """The ``unmodelled_dynamics`` weight as fractions; every plant must state the band its weight starts from."""
     w = req.unmodelled_dynamics
     if w is None:
         return None
-    for pl, (nm, _) in zip(plants, named):
+    for pl in plants:
         if pl.band_hz is None:
-            raise SpecError(f"unmodelled_dynamics: plant {nm} states no identified_band_hz, so the weight has no band "
+            raise SpecError(f"unmodelled_dynamics: plant {pl.name} states no identified_band_hz, so the weight has no band "
                             "to start from (add identified_band_hz to its plant file)",
                             position_of(data, ("requirements", "unmodelled_dynamics"), spath))
     return UnmodelledDynamics(w.in_band / 100.0, w.beyond / 100.0, float(w.from_))
@@ -139,7 +139,7 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         crossover_max=req.crossover_max, tracking_error_max=te, commanded_voltage_max=req.commanded_voltage_max,
         saturated_time_max=req.saturated_time_max, step_metrics=True,
         complementary_peak_max=req.complementary_peak_max, disk_margin_min=req.disk_margin_min,
-        noise_gain_max=req.noise_gain_max, unmodelled_dynamics=_unmodelled(req, plants, named, data, spath),
+        noise_gain_max=req.noise_gain_max, unmodelled_dynamics=_unmodelled(req, plants, data, spath),
     )
     total = 0
     scenarios = []

@@ -54,7 +54,7 @@ class UnmodelledDynamicsWeight(StrictModel):
     @classmethod
     def _from(cls, v):
         if not v > 1:
-            raise ValueError(f"from must exceed 1 (a multiple of the top of the identified band), found {v:g}")
+            raise ValueError("from must exceed 1 (a multiple of the top of the identified band)")
         return v
 
     @model_validator(mode="after")
