@@ -678,3 +678,70 @@ def test_time_constant_members_are_checked_against_the_definition(tmp_path):
     m["member"] = re.sub(r"x\d\.\d{4}$", new, m["member"])
     msg = _fails(_write(tmp_path, "tc", bad), spec_path=spec)
     assert "does not round to the name's" in msg, msg
+
+
+# ------------------------------------------------------------------------------------------------
+# closed-loop peaks (Mt, balanced disk margin, noise gain, max |W T|): checked where a certificate has them
+# ------------------------------------------------------------------------------------------------
+PEAKS = "ipmc2-position-pid"     # no uncertainty set: a spec copy adds a loop requirement and nothing else
+
+
+def _with_peaks(weight=None) -> dict:
+    """PEAKS's lock with the frequency section synth writes now: the peak fields (computed by synth in-process) and
+    the Ms-derived pair under its new names; with ``weight`` (in_band, beyond, from as fractions) also max |W T|."""
+    from synth.analysis.peaks import UnmodelledDynamics, loop_peaks
+    from synth.plant.library import load_plant
+    cert = _cert(PEAKS)
+    p, c = load_plant(cert["plant"]), cert["controller"]
+    w = UnmodelledDynamics(*weight) if weight else None
+    fr = cert["verification"]["frequency"]
+    fr.update(loop_peaks(p.num, p.den, c["num"], c["den"], p.Ts, w, p.band_hz[1]).to_dict())
+    fr["sensitivity_disk_gain_range"] = fr.pop("disk_gain_margin")
+    fr["sensitivity_disk_phase_margin_deg"] = fr.pop("disk_phase_margin_deg")
+    return cert
+
+
+def _failures(msg: str) -> list:
+    return [ln for ln in msg.splitlines() if ln.startswith(f"  {PEAKS}.json: [")]
+
+
+def test_changed_peak_fields(tmp_path):
+    """Mt, the disk margin (phase and gain) and the noise gain moved in verification.frequency: each is caught, and
+    nothing else (the untouched fields, and the renamed Ms pair, agree with the re-derivation)."""
+    cert = _with_peaks()
+    fr = cert["verification"]["frequency"]
+    fr["complementary_peak"] *= 1.01
+    fr["disk_margin_deg"] -= 1.0
+    fr["disk_margin_gain_db"][1] += 0.5
+    fr["noise_gain"] *= 1.01
+    fr["sensitivity_disk_phase_margin_deg"] += 1.0
+    msg = _fails(_write(tmp_path, PEAKS, cert))
+    for what in ("complementary_peak", "disk_margin_deg", "disk_margin_gain_db[1]", "noise_gain",
+                 "sensitivity_disk_phase_margin_deg"):
+        assert f"[loop] {what}: checker" in msg, msg
+    assert len(_failures(msg)) == 5, msg
+
+
+def test_changed_unmodelled_dynamics_peak(tmp_path):
+    """The spec asks unmodelled_dynamics (10 % in band, 50 % from 4 x its top): the requirement's value and the
+    frequency section's max |W T| lowered together are caught; the faithful certificate passes."""
+    import hashlib
+    text = (ROOT / "specs" / f"{PEAKS}.yaml").read_text(encoding="utf-8")
+    assert "\nrequirements:\n" in text
+    spec = tmp_path / f"{PEAKS}.yaml"
+    spec.write_text(text.replace("\nrequirements:\n", "\nrequirements:\n  unmodelled_dynamics: {in_band: 10 %, "
+                                 "beyond: 50 %, from: 4}\n"), encoding="utf-8")
+    cert = _with_peaks((0.1, 0.5, 4.0))
+    cert["spec_sha256"] = hashlib.sha256(spec.read_bytes()).hexdigest()
+    fr = cert["verification"]["frequency"]
+    v = fr["unmodelled_dynamics_peak"]
+    assert v < 1
+    fr["requirements"].append({"name": "unmodelled_dynamics", "limit": 1.0, "value": v, "passed": True, "unit": "",
+                               "kind": "max", "slack": 1.0 - v, "detail": "max |W T| < 1"})
+    check_certificate(_write(tmp_path, PEAKS, cert), spec_path=spec)
+    rq = fr["requirements"][-1]
+    rq["value"], rq["slack"] = 0.9 * v, 1.0 - 0.9 * v
+    fr["unmodelled_dynamics_peak"] = 0.9 * v
+    msg = _fails(_write(tmp_path, PEAKS, cert), spec_path=spec)
+    assert "[loop] unmodelled_dynamics value: checker" in msg and "[loop] unmodelled_dynamics_peak: checker" in msg, msg
+    assert len(_failures(msg)) == 2, msg
