@@ -429,7 +429,7 @@ def cmd_tradeoff(args) -> int:
 def _req_unit(field: str, problem) -> str:
     from .requirements import REQUIREMENTS
     u = next(r.unit for r in REQUIREMENTS if r.field == field)
-    return problem.plant.output_unit if u == "output" else u
+    return u.replace("output", problem.plant.output_unit)  # "output", "V/output" (noise gain)
 
 
 def cmd_sequence(args) -> int:

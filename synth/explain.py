@@ -96,7 +96,7 @@ def explain(path: str | Path) -> dict:
                     "at": _where(data, spath, ("scenarios", sc_index[c.scenario], "reference"))}
         terms.append({"plant": ev.plants[c.plant].name, "scenario": c.scenario, "step": step, "requirement": c.name,
                       "kind": c.kind, "limit": float(c.limit),
-                      "unit": problem.plant.output_unit if req.unit == "output" else req.unit, "label": req.label,
+                      "unit": req.unit.replace("output", problem.plant.output_unit), "label": req.label,
                       "excused": c.excused, "source": line})
     checks = [
         {"check": "exact verification of the chosen design",

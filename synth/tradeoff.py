@@ -54,7 +54,7 @@ class TradeoffPoint:
 
 def _unit(field: str, problem) -> str:
     u = _FIELDS[field].unit
-    return problem.plant.output_unit if u == "output" else u
+    return u.replace("output", problem.plant.output_unit)  # "output", "V/output" (noise gain)
 
 
 def check_variable(name: str, lo: float, hi: float, points: int, problem) -> str:

@@ -84,7 +84,7 @@ def _batch_summaries(problem, design, plants) -> list:
         bad = [(k, res.columns[k]) for k, g in zip(cols, ok) if not g]
         fails = [f"{c.scenario or 'loop'}{'' if c.step is None else f' step {c.step}'}: {c.name} {vals[k]:.4g} "
                  f"(limit {c.limit:g})" for k, c in bad]
-        unit = lambda c: p.output_unit if BY_NAME[c.name].unit == "output" else BY_NAME[c.name].unit  # noqa: E731
+        unit = lambda c: BY_NAME[c.name].unit.replace("output", p.output_unit)  # noqa: E731  "V/output": V/mm
         out.append({"member": p.name, "passed": all(ok), "dc_gain": member_dc_gain(p),
                     "num": [float(v) for v in p.num], "den": [float(v) for v in p.den],
                     "worst_relative_slack": worst, "failures": fails[:5],

@@ -129,7 +129,8 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
     dict
         ``complementary_peak`` (+ ``_hz``), ``disk_margin_alpha``, ``disk_margin_deg``, ``disk_margin_gain_db``
         [lo, hi], ``disk_margin_hz``, ``noise_gain`` (+ ``_hz``); with a weight ``unmodelled_dynamics_peak``
-        and ``unmodelled_dynamics_hz``.
+        and ``unmodelled_dynamics_hz``; ``functions``: name -> the magnitude maximised (|T|, |(S - T)/2|,
+        |C S|, |W T|) as a function of frequency (Hz).
     """
     key = (tuple(map(float, plant_num)), tuple(map(float, plant_den)), tuple(map(float, c_num)),
            tuple(map(float, c_den)), float(Ts), band_top_hz, weight)
@@ -151,9 +152,11 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
         return g
 
     T = over_char(numL)
+    funs = {"complementary_peak": T, "disk_margin": over_char(_padd(denL, -numL), 0.5),
+            "noise_gain": over_char(np.convolve(nC, dG))}
     res = {}
     res["complementary_peak"], res["complementary_peak_hz"] = _maximum(T, f)
-    half, res["disk_margin_hz"] = _maximum(over_char(_padd(denL, -numL), 0.5), f)
+    half, res["disk_margin_hz"] = _maximum(funs["disk_margin"], f)
     alpha = 1.0 / half if half > 0 else math.inf
     res["disk_margin_alpha"] = alpha
     res["disk_margin_deg"] = math.degrees(2.0 * math.atan(alpha / 2.0))
@@ -162,10 +165,13 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
     else:
         res["disk_margin_gain_db"] = [20.0 * math.log10((1 - alpha / 2) / (1 + alpha / 2)),
                                       20.0 * math.log10((1 + alpha / 2) / (1 - alpha / 2))]
-    res["noise_gain"], res["noise_gain_hz"] = _maximum(over_char(np.convolve(nC, dG)), f)
+    res["noise_gain"], res["noise_gain_hz"] = _maximum(funs["noise_gain"], f)
     if weight is not None:
-        res["unmodelled_dynamics_peak"], res["unmodelled_dynamics_hz"] = _maximum(
-            lambda x: weight_magnitude(x, weight, band_top_hz) * T(x), f)
+        funs["unmodelled_dynamics"] = lambda x: weight_magnitude(x, weight, band_top_hz) * T(x)
+        res["unmodelled_dynamics_peak"], res["unmodelled_dynamics_hz"] = _maximum(funs["unmodelled_dynamics"], f)
+    # each function itself, for where a certificate says it binds (a maximum approached at DC, or flat, sits
+    # anywhere its value is)
+    res["functions"] = funs
     if len(_CACHE) > 2000:
         _CACHE.clear()
     _CACHE[key] = dict(res)
@@ -217,8 +223,22 @@ def compare(cx, where: str, pm, c: dict, fd: dict, limits: dict) -> None:
         if k in fd:
             cx.close(where, k, mine.get(k), fd[k], stat=k)
     for k in HZ_KEYS:
-        if k in fd:
-            cx.close(where, k, mine.get(k), fd[k], rtol=1e-4, atol=1e-9, stat=k)
+        if k not in fd:
+            continue
+        # the peak's own value (|(S - T)/2| for the disk margin) at the certificate's frequency: where a maximum is
+        # approached towards DC (|T| of a loop with integral action) the grids' lowest points (1e-6 Hz here) differ,
+        # so the frequency is accepted when the function reaches the peak there (1e-6 relative) or lies within 1e-4
+        base = k[:-3]
+        peak = (1.0 / mine["disk_margin_alpha"] if base == "disk_margin" else
+                mine["unmodelled_dynamics_peak"] if base == "unmodelled_dynamics" else mine[base])
+        try:
+            f_cert = float(fd[k])
+            there = float(mine["functions"][base](np.array([f_cert]))[0]) if 0 < f_cert <= 0.5 / pm.Ts else math.nan
+        except (TypeError, ValueError):
+            there = math.nan
+        if not math.isclose(there, peak, rel_tol=1e-6):
+            cx.close(where, k, mine.get(k), fd[k], rtol=1e-4, atol=1e-9, stat=k,
+                     note=f"the peak {peak!r} is not reached there: {there!r}")
     if "disk_margin_gain_db" in fd:
         for i in range(2):
             cx.close(where, f"disk_margin_gain_db[{i}]", mine["disk_margin_gain_db"][i], fd["disk_margin_gain_db"][i],
