@@ -23,6 +23,7 @@ bounded scalar maximisation between their grid neighbours.
 """
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
@@ -35,7 +36,8 @@ from .margins import frequency_grid
 __all__ = ["UnmodelledDynamics", "LoopPeaks", "loop_peaks", "disk_margin_from_alpha", "REFINED_PEAKS", "PEAK_NAMES",
            "closed_loop_magnitude", "batch_peaks"]
 
-REFINED_PEAKS = 4  # local maxima of the grid refined per quantity: a second resonance may overtake the first
+REFINED_PEAKS = 4  # local maxima of the grid refined per quantity (those within 1 % of the largest): a second
+#                    resonance may overtake the first
 
 
 @dataclass(frozen=True)
@@ -158,7 +160,8 @@ def _aligned_sum(a, b) -> np.ndarray:
 
 
 def _peak(mag, f, grid_values) -> tuple:
-    """Largest value of ``mag(f)`` over the grid ``f``: its largest local maxima refined between their neighbours."""
+    """Largest value over the grid ``f`` (``grid_values``): its largest local maxima refined between their neighbours
+    by bounded maximisation of ``mag`` (a function of one frequency, Hz)."""
     v = np.where(np.isfinite(grid_values), grid_values, np.inf)
     k = int(np.argmax(v))
     best, where = float(v[k]), float(f[k])
@@ -168,10 +171,13 @@ def _peak(mag, f, grid_values) -> tuple:
     right = np.concatenate([v[:-1] >= v[1:], [True]])
     cand = np.flatnonzero(left & right)
     cand = cand[np.argsort(-v[cand], kind="stable")][:REFINED_PEAKS]
+    # a maximum more than 1 % below the grid's largest cannot overtake it between two points of this grid (dense,
+    # thickened at every pole of the loop and of the closed loop): only the close ones are worth refining
+    cand = cand[v[cand] >= (1.0 - 1e-2) * best]
     for i in cand:
         lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
         if hi > lo:
-            res = minimize_scalar(lambda x: -float(mag(np.array([x]))[0]), bounds=(lo, hi), method="bounded",
+            res = minimize_scalar(lambda x: -mag(x), bounds=(lo, hi), method="bounded",
                                   options={"xatol": 1e-10})
             if math.isfinite(res.fun) and -res.fun > best:
                 best, where = float(-res.fun), float(res.x)
@@ -221,27 +227,41 @@ def loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, unmodelled: 
     diff_ = _aligned_sum(denL, -numL)
     noise = np.polymul(nC, dG)
 
-    def ratio(p):
+    # on the grid: z and the characteristic polynomial once; between grid points (the refinement): Horner in Python
+    # complex numbers, a scalar at a time (np.polyval's overhead on one point is ten times the arithmetic)
+    zg = np.exp(2j * np.pi * f * Ts)
+    with np.errstate(all="ignore"):
+        cg = np.polyval(char, zg)
+        t_grid = np.abs(np.polyval(numL, zg) / cg)
+        d_grid = 0.5 * np.abs(np.polyval(diff_, zg) / cg)  # |(S - T)/2| = |den_L - num_L| / (2 |char|)
+        n_grid = np.abs(np.polyval(noise, zg) / cg)
+    coef = {k: [complex(c) for c in v] for k, v in (("T", numL), ("D", diff_), ("N", noise), ("char", char))}
+
+    def horner(cs, z):
+        y = 0j
+        for c in cs:
+            y = y * z + c
+        return y
+
+    def ratio(key, scale=1.0):
         def mag(x):
-            z = np.exp(2j * np.pi * np.asarray(x, float) * Ts)
-            with np.errstate(all="ignore"):
-                return np.abs(np.polyval(p, z) / np.polyval(char, z))
+            z = cmath.exp(2j * math.pi * float(x) * Ts)
+            d = horner(coef["char"], z)
+            return scale * abs(horner(coef[key], z) / d) if d != 0 else math.inf
         return mag
 
-    t_mag = ratio(numL)
-    d_mag = lambda x: 0.5 * ratio(diff_)(x)  # noqa: E731  |(S - T)/2| = |den_L - num_L| / (2 |char|)
-    n_mag = ratio(noise)
-    mt, mt_f = _peak(t_mag, f, t_mag(f))
-    dm, dm_f = _peak(d_mag, f, d_mag(f))
-    ng, ng_f = _peak(n_mag, f, n_mag(f))
+    t_mag = ratio("T")
+    mt, mt_f = _peak(t_mag, f, t_grid)
+    dm, dm_f = _peak(ratio("D", 0.5), f, d_grid)
+    ng, ng_f = _peak(ratio("N"), f, n_grid)
     alpha = 1.0 / dm if dm > 0 else math.inf
     deg, gain = disk_margin_from_alpha(alpha)
     up = up_f = wd = None
     if unmodelled is not None:
         if band_top_hz is None:
             raise ValueError("unmodelled_dynamics needs the plant's identified band")
-        w_mag = lambda x: unmodelled.magnitude(x, band_top_hz) * t_mag(x)  # noqa: E731
-        up, up_f = _peak(w_mag, f, w_mag(f))
+        w_mag = lambda x: float(unmodelled.magnitude(x, band_top_hz)) * t_mag(x)  # noqa: E731
+        up, up_f = _peak(w_mag, f, unmodelled.magnitude(f, band_top_hz) * t_grid)
         wd = unmodelled.to_dict(band_top_hz)
     return LoopPeaks(mt, mt_f, alpha, deg, gain, dm_f, ng, ng_f, up, up_f, wd)
 
