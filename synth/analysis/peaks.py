@@ -171,8 +171,9 @@ def _peak(mag, f, grid_values) -> tuple:
     right = np.concatenate([v[:-1] >= v[1:], [True]])
     cand = np.flatnonzero(left & right)
     cand = cand[np.argsort(-v[cand], kind="stable")][:REFINED_PEAKS]
-    # a maximum more than 1 % below the grid's largest cannot overtake it between two points of this grid (dense,
-    # thickened at every pole of the loop and of the closed loop): only the close ones are worth refining
+    # only maxima within 1 % of the grid's largest are refined: near every pole of the loop and of the closed loop
+    # this grid's points are a tenth of the pole's bandwidth apart, where a resonance's samples come within ~0.3 %
+    # of its peak, so one further below cannot overtake it between two points
     cand = cand[v[cand] >= (1.0 - 1e-2) * best]
     for i in cand:
         lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
