@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .analysis.peaks import UnmodelledDynamics
 from .plant.model import Plant
 from .sim.closedloop import DiscreteSS, tf_to_ss
 
@@ -42,6 +43,10 @@ class ResolvedRequirements:
     recovery_time_max: float | None = None    # s
     recovery_band: float | None = None        # output unit
     step_metrics: bool = True
+    complementary_peak_max: float | None = None
+    disk_margin_min: float | None = None         # deg
+    noise_gain_max: float | None = None          # V per output unit
+    unmodelled_dynamics: UnmodelledDynamics | None = None
 
     def replace(self, **kw) -> "ResolvedRequirements":
         return replace(self, **kw)
