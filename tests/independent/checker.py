@@ -133,6 +133,12 @@ _RIG_SPEC = importlib.util.spec_from_file_location("_independent_rig_scenarios",
                                                    Path(__file__).with_name("rig_scenarios.py"))
 rig = importlib.util.module_from_spec(_RIG_SPEC)
 _RIG_SPEC.loader.exec_module(rig)
+rig._CHECKER = sys.modules[__name__]  # what it reads through the checker (quantities, YAML), without importing it
+# rounding members of a pole/zero table and the gain interval: the sibling module, loaded the same way
+_US_SPEC = importlib.util.spec_from_file_location("_independent_uncertainty_sets",
+                                                  Path(__file__).with_name("uncertainty_sets.py"))
+uncertainty_sets = importlib.util.module_from_spec(_US_SPEC)
+_US_SPEC.loader.exec_module(uncertainty_sets)
 
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
@@ -3572,7 +3578,7 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
                     return (f"{what}[{k}] = {x!r} is not within half a unit of the {dig}th significant digit of "
                             f"the base's {x0!r}")
     elif kind == "rounding" and base.form == "zpk" and u.get("digits") is not None and base.file:
-        from .uncertainty_sets import zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
+        zpk_rounding_problem = uncertainty_sets.zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
         return zpk_rounding_problem(load_yaml(base.file), int(u["digits"]), int(u.get("seed", 0)), index, design,
                                     num, den)
     return None
@@ -3749,7 +3755,7 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
         if u.get("breakdown") is not None:
             _check_breakdown(cx, where, u["breakdown"], mem, spec)
         if u.get("gain_interval") is not None and su.get("perturb") == "gain":
-            from .uncertainty_sets import check_gain_interval  # re-derived by bisection on the closed-loop roots
+            check_gain_interval = uncertainty_sets.check_gain_interval  # by bisection on the closed-loop roots
             check_gain_interval(cx, where, u["gain_interval"], c, base, quantity(su["amount"], "%") / 100.0, number)
         if mem:
             worst = min(mem, key=lambda m: (bool(m.get("passed")), number(m.get("worst_relative_slack"))))

@@ -42,9 +42,11 @@ RTOL_H2 = 1e-6   # the impulse-response sum against synth's Lyapunov solution
 ATOL = 1e-9
 
 
+_CHECKER = None  # the checker module: checker.py loads this one by path and sets it (its quantity and YAML reading)
+
+
 def _ck():
-    from . import checker  # the checker's quantity and YAML reading (imported lazily: checker imports this module)
-    return checker
+    return _CHECKER
 
 
 # ------------------------------------------------------------------------------------------------
