@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .analysis.peaks import UnmodelledDynamics
 from .plant.model import Plant
 from .sim.closedloop import DiscreteSS, tf_to_ss
 
@@ -36,7 +37,16 @@ class ResolvedRequirements:
     tracking_error_max: float | None = None
     commanded_voltage_max: float | None = None
     saturated_time_max: float | None = None
+    input_noise_rms_max: float | None = None  # V
+    peak_error_max: float | None = None       # output unit
+    iae_max: float | None = None              # output unit x s
+    recovery_time_max: float | None = None    # s
+    recovery_band: float | None = None        # output unit
     step_metrics: bool = True
+    complementary_peak_max: float | None = None
+    disk_margin_min: float | None = None         # deg
+    noise_gain_max: float | None = None          # V per output unit
+    unmodelled_dynamics: UnmodelledDynamics | None = None
 
     def replace(self, **kw) -> "ResolvedRequirements":
         return replace(self, **kw)
@@ -56,6 +66,9 @@ class ScenarioData:
     windows: tuple
     requirements: ResolvedRequirements
     events: tuple
+    load: np.ndarray | None = None  # V at the plant's input per sample (None: no load events)
+    load_events: tuple = ()         # (at s, value V) per load event, in time order
+    load_windows: tuple = ()        # synth.analysis.load.LoadWindow per load event: the samples it is judged on
     # an amplitude check (synth.amplitude): source scenario, multiple of the linear range, scales; None otherwise
     amplitude: dict | None = None
 
@@ -68,6 +81,7 @@ class UncertaintySample:
     config: object
     of: str
     members: tuple
+    base: Plant | None = None  # the plant the members perturb
 
 
 @dataclass(frozen=True)
@@ -94,6 +108,7 @@ class DesignProblem:
     # from an unreachable level, (scenario, plant, step): set by the pipeline from synth.diagnosis before synthesis
     excused: frozenset = frozenset()
     unreachable_steps: frozenset = frozenset()
+    computation_delay_samples: int = 0  # samples from measuring y_k to applying u_k: already in every plant's model
     amplitude: object = None    # synth.amplitude.AmplitudeLadder: the amplitude checks (None: off, or nothing to check)
 
     @property

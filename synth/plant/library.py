@@ -23,12 +23,27 @@ from .checks import run_checks
 from .model import Plant, form_to_discrete
 from .schema import InputDelay, PlantFile
 
-__all__ = ["load_plant", "plant_library_dir", "list_plants", "plant_index", "resolve_plant", "delayed"]
+__all__ = ["load_plant", "plant_library_dir", "list_plants", "plant_index", "resolve_plant", "delayed",
+           "with_input_delay"]
 
 
 def delayed(G, samples: int):
     """G(z) z^-samples: ``samples`` whole samples of dead time at the input."""
     return type(G)(np.asarray(G.num, float), np.concatenate([np.asarray(G.den, float), np.zeros(samples)]), G.Ts)
+
+
+def with_input_delay(plant: Plant, samples: int) -> Plant:
+    """``plant`` with ``samples`` more samples of input dead time (a spec's computation delay).
+
+    Every form of the model, its interval form and ``input_delay_samples`` get the delay, so
+    every simulator, the margins, the physical-limit LP and the MPC's prediction see it.
+    """
+    if not samples:
+        return plant
+    iv = plant.interval
+    return replace(plant, tf=delayed(plant.tf, samples), forms={k: delayed(G, samples) for k, G in plant.forms.items()},
+                   interval=None if iv is None else (*iv[:3], iv[3] + samples),
+                   input_delay_samples=plant.input_delay_samples + samples)
 
 
 def _delay_samples(pf, data, spath) -> int:
@@ -59,6 +74,14 @@ def _delay_samples(pf, data, spath) -> int:
     if n < 0 or n > 10000:
         raise PlantError(f"input_delay of {n} samples: expected 0 to 10000 samples", loc)
     return n
+
+
+def _printed_zpk(pf):
+    """The used pole/zero table as printed, (zeros, poles, gain), or None when the file uses another form."""
+    if pf.use != "zpk":
+        return None
+    z = pf.published.zpk
+    return tuple(z.zeros_c()), tuple(z.poles_c()), float(z.gain)
 
 
 LIBRARY = _LIBRARY  # the plant library shipped with synth (synth.project.LIBRARY)
@@ -202,5 +225,6 @@ def load_plant(path_or_name: str | Path, directory=None) -> Plant:
         form_used=pf.use, use_reason=pf.use_reason, provenance=pf.provenance, notes=tuple(pf.notes),
         source=src, path=spath, sha256=hashlib.sha256(raw).hexdigest(), tf=G, forms=forms,
         interval=interval,
+        zpk=_printed_zpk(pf),
     )
     return replace(plant, checks=tuple(run_checks(plant)))

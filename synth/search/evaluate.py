@@ -36,6 +36,7 @@ import numpy as np
 
 from ..amplitude import derived_name, linear_range_scale, reach_scale, rung_scale, step_only
 from ..analysis.margins import frequency_grid
+from ..analysis.peaks import PEAK_NAMES, batch_peaks
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
@@ -211,6 +212,9 @@ class _Scenario:
     size: np.ndarray
     first: int
     req: object
+    load: np.ndarray | None = None  # (1, N) V at the plant's input, or None
+    lwin: tuple = ()                # load windows, samples relative to this run's start
+    noise_std: float = 0.0
     rung: float | None = None  # an amplitude check: its multiple of the linear range (1: the linear rung)
 
 
@@ -256,11 +260,12 @@ class BatchEvaluator:
             first = int(np.searchsorted(sc.t, min(ev.at_s for ev in sc.events) - 1e-9))
             # before anything happens (r = d = noise = 0) every state stays at zero: start the run there (exact).
             # One sample before the first event is kept, as the step metrics read the sample before a step.
-            quiet = np.flatnonzero((sc.r != 0) | (sc.disturbance != 0) | (sc.noise != 0))
+            quiet = np.flatnonzero((sc.r != 0) | (sc.disturbance != 0) | (sc.noise != 0)
+                                   | (sc.load != 0 if sc.load is not None else False))
             k_start = max(0, min(first, int(quiet[0]) if quiet.size else first) - 1)
             N = sc.t.size
             if screen_s is not None:  # screening: the last window cut to screen_s after its step
-                last = max([w.k0 for w in ws] + [first])
+                last = max([w.k0 for w in ws] + [first] + [w.k0 for w in sc.load_windows])
                 N = min(N, last + int(np.ceil(screen_s / self.Ts)) + 1)
             sl = slice(k_start, N)
             self.scenarios.append(_Scenario(
@@ -269,7 +274,8 @@ class BatchEvaluator:
                 np.array([w.k0 - k_start for w in ws], np.int64),
                 np.array([min(w.k1, N) - k_start for w in ws], np.int64),
                 np.array([w.start for w in ws], float), np.array([w.size for w in ws], float), first - k_start,
-                sc.requirements))
+                sc.requirements, None if sc.load is None else np.ascontiguousarray(sc.load[None, sl]),
+                _shifted(sc.load_windows, k_start, N), sc.noise_std))
         # the amplitude checks (synth.amplitude): copies of the source scenario without noise, judged on its step
         # requirements; each run with the voltage limits divided by the rung's scale of its loop (homogeneity)
         self.reach = None
@@ -279,7 +285,8 @@ class BatchEvaluator:
             spec_src = next(s for s in problem.scenarios if s.name == lad.source)
             for c in (None,) + tuple(lad.multiples):
                 self.scenarios.append(replace(src, name=derived_name(lad.source, c), w=np.zeros_like(src.w),
-                                              req=step_only(src.req), rung=1.0 if c is None else float(c)))
+                                              req=step_only(src.req), rung=1.0 if c is None else float(c),
+                                              load=None, lwin=(), noise_std=0.0))
             self.reach = np.array([reach_scale(p.dc_gain, spec_src.r, spec_src.disturbance, problem.u_min,
                                                problem.u_max) for p in self.plants])
         self._grids = {}
@@ -310,6 +317,7 @@ class BatchEvaluator:
                 cols.append(Column(i, None, None, "peak_sensitivity", "max", rq.peak_sensitivity_max))
             if rq.crossover_max is not None:
                 cols.append(Column(i, None, None, "crossover", "max", rq.crossover_max))
+            cols += [Column(i, None, None, name, kind, lim) for name, kind, lim in _peak_limits(rq)]
             for sc in self.scenarios:
                 s = sc.req
                 if s.step_metrics:
@@ -347,14 +355,18 @@ class BatchEvaluator:
                 V[:, col_index[(i, None, None, "zero_steady_state_error")]] = np.where(stable, np.abs(1 - T1) * 100, np.inf)
             want = {k for k, f in (("phase_margin", rq.phase_margin_min), ("gain_margin", rq.gain_margin_min),
                                    ("peak_sensitivity", rq.peak_sensitivity_max), ("crossover", rq.crossover_max))
-                    if f is not None}
+                    if f is not None} | {name for name, _, _ in _peak_limits(rq)}
             if want:
                 f, z, Gz = self._grid(i)
-                L = resp.grid(z) * Gz[None, :]
-                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max)
+                Cz = resp.grid(z)
+                L = Cz * Gz[None, :]
+                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max, C=Cz, G=Gz,
+                                     unmodelled=rq.unmodelled_dynamics)
                 if "crossover" in want:
                     excess[i] = q["crossover_excess"]
-                bad = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None}
+                bad = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None,
+                       "complementary_peak": np.inf, "disk_margin": -np.inf, "noise_gain": np.inf,
+                       "unmodelled_dynamics": np.inf}
                 for name in want:
                     fill = bad[name]
                     V[:, col_index[(i, None, None, name)]] = q[name] if fill is None else np.where(stable, q[name], fill)
@@ -402,7 +414,16 @@ class BatchEvaluator:
                 st = (np.sum(at_limit(u, pr.u_min, pr.u_max), axis=1) * self.Ts).reshape(M, B)
                 for i in range(M):
                     V[:, col_index[(i, sc.name, None, "saturated_time")]] = np.where(fin[i], st[i], np.inf)
-            if pr.objective != "fastest_settling" and sc.rung is None:  # integral objectives: the spec's scenarios
+            rig = _rig_values(self, batch, sc, y, fin, M, B)
+            for name, val in rig.items():
+                for i in range(M):
+                    k = col_index.get((i, sc.name, None, name))
+                    if k is not None:
+                        V[:, k] = val[i]
+            if pr.objective == "load_iae":
+                if "load_iae_all" in rig:
+                    other = np.maximum(other, rig["load_iae_all"])
+            elif pr.objective != "fastest_settling" and sc.rung is None:  # integral objectives: the spec's scenarios
                 other = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
         viol = np.zeros(B)
         for k, c in enumerate(self.columns):
@@ -418,7 +439,7 @@ class BatchEvaluator:
             else:
                 viol += _viol(V[:, k], c.limit, c.kind)
         objective = (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
-            if pr.objective in ("fastest_settling", "effort") else other.sum(axis=0)
+            if pr.objective in ("fastest_settling", "effort", "load_iae") else other.sum(axis=0)
         res = BatchResult(objective, viol, viol <= 0.0, self.columns, V if table else None)
         return res
 
@@ -443,7 +464,40 @@ class BatchEvaluator:
         (PA, PB, PC, PD, umin, umax, PN), (A, Br, By, C, Dr, Dy, Baw) = loops
         if limits is not None:
             umin, umax = (np.ascontiguousarray(np.asarray(v, float)) for v in limits)
-        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN)
+        return run_loops(PA, PB, PC, PD, A, Br, By, C, Dr, Dy, Baw, sc.r, sc.d, sc.w, umin, umax, PN, sc.load)
+
+
+def _shifted(windows, k_start: int, N: int) -> tuple:
+    """Load windows in the samples of a run that starts at ``k_start`` and ends at ``N`` (exclusive)."""
+    from ..analysis.load import LoadWindow
+    return tuple(LoadWindow(w.index, w.k0 - k_start, min(w.k1, N) - k_start, w.at_s, w.value) for w in windows)
+
+
+def _rig_values(ev: "BatchEvaluator", batch: ControllerBatch, sc: _Scenario, y, fin, M: int, B: int) -> dict:
+    """The rig requirements of one scenario, (M, B) per name: the verifier's definitions on the batch's runs.
+
+    ``input_noise_rms``: noise_std x ||C S||_2 (:func:`synth.analysis.noise.h2_norms` on the closed loops from
+    the measurement noise); ``peak_error``, ``iae``, ``recovery_time``: the worst load event
+    (:func:`synth.analysis.load.load_metrics`); ``load_iae_all``: the worst load IAE for the objective.
+    """
+    out = {}
+    s = sc.req
+    if s.input_noise_rms_max is not None:
+        from ..analysis.noise import loop_noise_h2
+        v = np.empty((M, B))
+        for i, G in enumerate(ev.ss):
+            v[i] = sc.noise_std * loop_noise_h2(G, batch.A, batch.By, batch.C, np.asarray(batch.Dy, float))
+        out["input_noise_rms"] = v
+    if sc.lwin:
+        from ..analysis.load import load_metrics
+        lm = load_metrics(sc.t, sc.r, y, sc.lwin, ev.Ts, s.recovery_band)
+        bad = ~fin.reshape(-1)
+        for name, key in (("peak_error", "peak_error"), ("iae", "iae"), ("recovery_time", "recovery_time_s")):
+            w = np.max(lm[key], axis=1)
+            w[bad] = np.inf
+            out[name] = w.reshape(M, B)
+        out["load_iae_all"] = out["iae"]
+    return out
 
 
 def _accumulate(objective, acc, sc, y, u, finite, Ts, M, B):
@@ -794,12 +848,33 @@ def _horner(p, x):
     return y
 
 
-def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
+def _peak_limits(rq) -> list:
+    """(name, kind, engine limit) of the closed-loop peak requirements a spec asks (:mod:`synth.analysis.peaks`).
+
+    ``unmodelled_dynamics`` holds when max |W T| < 1 strictly: its limit here is the largest double
+    below 1, so a value of exactly 1 is infeasible for the engine as for the verifier.
+    """
+    out = []
+    if rq.complementary_peak_max is not None:
+        out.append(("complementary_peak", "max", rq.complementary_peak_max))
+    if rq.disk_margin_min is not None:
+        out.append(("disk_margin", "min", rq.disk_margin_min))
+    if rq.noise_gain_max is not None:
+        out.append(("noise_gain", "max", rq.noise_gain_max))
+    if rq.unmodelled_dynamics is not None:
+        out.append(("unmodelled_dynamics", "max", float(np.nextafter(1.0, 0.0))))
+    return out
+
+
+def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None, C=None, G=None, unmodelled=None):
     """The loop requirements' values per row of L (on the grid ``f``), refined on the exact loop response.
 
     ``phase_margin``: smallest |PM| over every gain crossover, deg; ``gain_margin``: smallest |GM|
     over every phase crossover, dB; ``peak_sensitivity``: max |1/(1+L)|; ``crossover``: the
-    highest frequency with |L| >= 1, Hz (Nyquist if |L| >= 1 there). Only those in ``want``.
+    highest frequency with |L| >= 1, Hz (Nyquist if |L| >= 1 there); ``complementary_peak``,
+    ``disk_margin`` (deg), ``noise_gain``, ``unmodelled_dynamics``: :func:`synth.analysis.peaks.batch_peaks`
+    (needs the grid's controller and plant responses ``C``, ``G``, and the weight ``unmodelled``).
+    Only those in ``want``.
     """
     B = L.shape[0]
     num, den = plant.num, plant.den
@@ -883,4 +958,12 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
             s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
             c1, c2 = n1, n2
         out["peak_sensitivity"] = np.maximum(best, np.maximum(s1, s2))
+    peaks = [n for n in PEAK_NAMES if n in want]
+    if peaks:
+        def cg(rows, fq):
+            zq = np.exp(2j * np.pi * fq * Ts)
+            return resp.at(rows, zq), _horner(num, zq) / _horner(den, zq)
+        band_top = plant.band_hz[1] if plant.band_hz is not None else None
+        weight = None if unmodelled is None else (lambda fq: unmodelled.magnitude(fq, band_top))
+        out.update(batch_peaks(C, G, f, cg, peaks, weight))
     return out

@@ -34,6 +34,37 @@ class Actuator(StrictModel):
         return self
 
 
+class UnmodelledDynamicsWeight(StrictModel):
+    """The relative size of what the model lacks: |W| = in_band up to the top f_b of the plant's identified band,
+    beyond from ``from`` x f_b on, log-linear in between (robust stability: max |W T| < 1)."""
+
+    in_band: Percent = Field(description="|W| in the identified band, e.g. '20 %'")
+    beyond: Percent = Field(description="|W| from `from` times the top of the band on, e.g. '200 %'")
+    from_: float = Field(alias="from", description="where `beyond` is reached, a multiple (> 1) of the top of the "
+                         "identified band, e.g. 2")
+
+    @field_validator("in_band", "beyond")
+    @classmethod
+    def _level(cls, v):
+        if not v > 0:
+            raise ValueError("a weight level must be positive")
+        return v
+
+    @field_validator("from_")
+    @classmethod
+    def _from(cls, v):
+        if not v > 1:
+            raise ValueError("from must exceed 1 (a multiple of the top of the identified band)")
+        return v
+
+    @model_validator(mode="after")
+    def _rising(self):
+        if self.beyond < self.in_band:
+            raise ValueError(f"beyond ({self.beyond:g} %) is below in_band ({self.in_band:g} %): what a model lacks "
+                             "grows above the band it was identified in")
+        return self
+
+
 class Requirements(StrictModel):
     """Requirements; step metrics by STEPSPECS, margins over every crossover."""
 
@@ -54,9 +85,29 @@ class Requirements(StrictModel):
         default=None, description="largest |commanded| (pre-saturation) voltage of any scenario, V")
     saturated_time_max: Seconds | None = Field(
         default=None, description="longest total time a scenario may spend with the voltage at a limit, s")
+    input_noise_rms_max: Volts | None = Field(
+        default=None, description="largest rms voltage the sensor noise (noise_std) causes at the controller's "
+                                  "output, V (scenarios with noise_std)")
+    peak_error_max: OutputQuantity | None = Field(
+        default=None, description="largest |r - y| after a load event (scenarios with load events)")
+    iae_max: float | str | None = Field(
+        default=None, description="largest integral of |r - y| dt after a load event, output unit x s")
+    recovery_time_max: Seconds | None = Field(
+        default=None, description="longest time after a load event until |r - y| stays within recovery_band, s")
+    recovery_band: OutputQuantity | None = Field(
+        default=None, description="the band |r - y| must stay within to count as recovered (output unit)")
+    complementary_peak_max: float | None = Field(default=None, gt=0, description="largest |L/(1+L)| (Mt), "
+                                                 "dimensionless; e.g. 1.3")
+    disk_margin_min: Degrees | None = Field(default=None, description="smallest balanced disk margin, as its phase "
+                                            "2 atan(alpha/2), deg; e.g. '30 deg'")
+    noise_gain_max: float | None = Field(default=None, gt=0, description="largest |C/(1+L)|, V per unit of the "
+                                         "plant's output (a plain number); e.g. 50")
+    unmodelled_dynamics: UnmodelledDynamicsWeight | None = Field(
+        default=None, description="robust stability against multiplicative unmodelled dynamics: max |W T| < 1")
 
     @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "phase_margin_min",
-                     "gain_margin_min", "commanded_voltage_max", "crossover_max")
+                     "gain_margin_min", "commanded_voltage_max", "crossover_max", "input_noise_rms_max",
+                     "recovery_time_max", "disk_margin_min")
     @classmethod
     def _positive(cls, v):
         if v is not None and v <= 0:
@@ -77,7 +128,7 @@ class Requirements(StrictModel):
             raise ValueError("settling band must be between 0 and 100 %")
         return v
 
-    @field_validator("phase_margin_min")
+    @field_validator("phase_margin_min", "disk_margin_min")
     @classmethod
     def _pm(cls, v):
         if v is not None and v >= 180:
@@ -95,9 +146,15 @@ class ScenarioRequirements(StrictModel):
     tracking_error_max: OutputQuantity | None = None
     commanded_voltage_max: Volts | None = None
     saturated_time_max: Seconds | None = None
+    input_noise_rms_max: Volts | None = None
+    peak_error_max: OutputQuantity | None = None
+    iae_max: float | str | None = None
+    recovery_time_max: Seconds | None = None
+    recovery_band: OutputQuantity | None = None
     step_metrics: bool = True
 
-    @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "commanded_voltage_max")
+    @field_validator("overshoot_max", "undershoot_max", "rise_time_max", "settling_time_max", "commanded_voltage_max",
+                     "input_noise_rms_max", "recovery_time_max")
     @classmethod
     def _positive(cls, v):
         if v is not None and v <= 0:
@@ -120,6 +177,20 @@ class ReferenceEvent(StrictModel):
         return v
 
 
+class LoadEvent(StrictModel):
+    """At ``at`` the load at the plant's input becomes ``value`` (V, added to the applied voltage)."""
+
+    at: Seconds
+    value: Volts
+
+    @field_validator("at")
+    @classmethod
+    def _nonneg(cls, v):
+        if v < 0:
+            raise ValueError("must not be negative")
+        return v
+
+
 class Scenario(StrictModel):
     """One closed-loop run that verification simulates and checks."""
 
@@ -129,6 +200,8 @@ class Scenario(StrictModel):
     disturbance: list[ReferenceEvent] = Field(default_factory=list, max_length=1000)
     noise_std: OutputQuantity | None = None
     noise_seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    load: list[LoadEvent] = Field(default_factory=list, max_length=1000,
+                                  description="voltage steps at the plant's input (V), after the saturation")
     requirements: ScenarioRequirements | None = None
 
     @field_validator("duration")
@@ -147,6 +220,12 @@ class Scenario(StrictModel):
         ats = [ev.at for ev in self.reference]
         if ats != sorted(ats):
             raise ValueError("reference events must be in time order")
+        for ev in self.load:
+            if ev.at > self.duration:
+                raise ValueError(f"load event at {ev.at:g} s is after the end of the scenario ({self.duration:g} s)")
+        lats = [ev.at for ev in self.load]
+        if lats != sorted(lats):
+            raise ValueError("load events must be in time order")
         return self
 
 
@@ -199,8 +278,9 @@ class UncertaintySet(StrictModel):
     ``perturb``: ``gain`` (DC gain times a factor uniform in 1 +/- ``amount``), ``pole_radius``
     (every pole's radius times such a factor, DC gain kept), ``time_constant`` (every pole's
     continuous-time time constant times such a factor, complex pairs by their natural frequency,
-    DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every published
-    coefficient uniform within half a unit of its ``digits``-th significant digit: the set of
+    DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every printed
+    number of the form the plant file uses — a pole/zero table's poles, zeros and gain, else the
+    coefficients — uniform within half a unit of its ``digits``-th significant digit: the set of
     models the printed numbers cannot tell apart), ``interval`` (members of the plant's
     coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
     (default: the spec's nominal plant). ``design_corners`` adds the set's two extremes to
@@ -280,7 +360,7 @@ class AmplitudeChecks(StrictModel):
         return self
 
 
-Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort"]
+Objective = Literal["fastest_settling", "itae", "iae", "ise", "effort", "load_iae"]
 
 
 def family_union():
@@ -311,6 +391,10 @@ class Spec(StrictModel):
     scenarios: list[Scenario] = Field(min_length=1, max_length=100)
     objective: Objective = "fastest_settling"
     amplitude_checks: AmplitudeChecks = AmplitudeChecks()
+    computation_delay: int | str | None = Field(
+        default=None, description="samples between measuring y_k and applying the controller's output: '1 sample', "
+                                  "'2 samples', or a multiple of Ts such as '0.01 s' (the plant gets that much more "
+                                  "input dead time)")
     compare_with: ReferenceController | None = None
     expect_infeasible: list[Literal["steady_state_reachability", "settling_time_physical_limit"]] = Field(
         default_factory=list, max_length=2,

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..analysis.loop import LoopAnalysis, analyze_loop
+from ..analysis.peaks import LoopPeaks
 from ..analysis.stepinfo import step_metrics
 from ..families.base import Design
 from ..jsonio import to_plain
@@ -133,7 +134,9 @@ class Verification:
         m = self.loop.margins
         d = m.to_dict()
         d["min_abs_phase_margin_deg"] = _j(m.min_abs_phase_margin_deg)
-        d["disk_phase_margin_deg"] = _j(m.disk_phase_margin_deg)
+        d["sensitivity_disk_phase_margin_deg"] = _j(m.sensitivity_disk_phase_margin_deg)
+        if self.loop.peaks is not None:  # Mt, the balanced disk margin, the noise gain: reported for every design
+            d.update(self.loop.peaks.to_dict())
         d["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in self.loop.closed_loop_poles]
         # one definition of stability: the full closed-loop realisation (see closed_loop_stable)
         d["stable"] = next((r.passed for r in self.frequency_requirements if r.name == "closed_loop_stable"),
@@ -149,12 +152,49 @@ def _member_frequency(name: str, v: "Verification") -> dict:
     return {"plant": name, "min_abs_phase_margin_deg": _j(m.min_abs_phase_margin_deg),
             "gain_crossover_hz": m.gain_crossover_hz, "crossovers": m.to_dict().get("crossovers"),
             "stable": next((r.passed for r in v.frequency_requirements if r.name == "closed_loop_stable"), v.loop.stable),
-            "passed": v.passed}
+            "passed": v.passed, **(v.loop.peaks.to_dict() if v.loop.peaks is not None else {})}
+
+
+def peak_requirements(req, pk: LoopPeaks, stable: bool, out_unit: str) -> list:
+    """The verdicts of ``complementary_peak_max``, ``disk_margin_min``, ``noise_gain_max`` and ``unmodelled_dynamics``.
+
+    An unstable loop fails each with the worst value (inf, or -inf for the disk margin), as Ms does.
+    ``unmodelled_dynamics`` holds when max |W T| < 1 (strict: robust stability for every |Delta| <= 1).
+    """
+    out = []
+    if req.complementary_peak_max is not None:
+        v = pk.complementary_peak if stable else math.inf
+        out.append(RequirementResult("complementary_peak", req.complementary_peak_max, float(v),
+                                     bool(stable and v <= req.complementary_peak_max), "", "max", None,
+                                     f"max |L/(1+L)| over (0, Nyquist], at {pk.complementary_peak_hz:.4g} Hz"))
+    if req.disk_margin_min is not None:
+        v = pk.disk_margin_deg if stable else -math.inf
+        lo, hi = pk.disk_margin_gain_db
+        out.append(RequirementResult("disk_margin", req.disk_margin_min, float(v),
+                                     bool(stable and v >= req.disk_margin_min), "deg", "min", None,
+                                     f"balanced disk margin alpha = 1/max |(S - T)/2| = {pk.disk_margin_alpha:.4g} at "
+                                     f"{pk.disk_margin_hz:.4g} Hz: phase 2 atan(alpha/2), gain [{lo:.3g}, {hi:.3g}] dB"))
+    if req.noise_gain_max is not None:
+        v = pk.noise_gain if stable else math.inf
+        out.append(RequirementResult("noise_gain", req.noise_gain_max, float(v),
+                                     bool(stable and v <= req.noise_gain_max), f"V/{out_unit}", "max", None,
+                                     f"max |C/(1+L)| over (0, Nyquist], at {pk.noise_gain_hz:.4g} Hz"))
+    if req.unmodelled_dynamics is not None:
+        v = pk.unmodelled_peak if stable else math.inf
+        w = pk.unmodelled_weight
+        out.append(RequirementResult("unmodelled_dynamics", 1.0, float(v), bool(stable and v < 1.0), "", "max", None,
+                                     f"max |W T| < 1, at {pk.unmodelled_peak_hz:.4g} Hz; |W| {w['in_band_pct']:g} % up "
+                                     f"to {w['band_top_hz']:g} Hz, {w['beyond_pct']:g} % from {w['from']:g} x that"))
+    return out
 
 
 _SCENARIO_DETAIL = {"tracking_error": "max |r - y| from the first reference event",
                     "commanded_voltage": "largest |commanded| voltage, before the saturation",
-                    "saturated_time": "time with the applied voltage at a limit"}
+                    "saturated_time": "time with the applied voltage at a limit",
+                    "input_noise_rms": "noise_std x ||C S||_2: rms controller output from the sensor noise, linear loop",
+                    "peak_error": "max |r - y| after a load event, to the next event (worst event)",
+                    "iae": "integral of |r - y| dt after a load event, to the next event (worst event)",
+                    "recovery_time": "from a load event until |r - y| stays within recovery_band (worst event)"}
 
 
 def passes_unexcused(problem: DesignProblem, ver: Verification) -> bool:
@@ -185,6 +225,8 @@ def objective_value(problem: DesignProblem, ver: Verification) -> float:
         return float(max(vals)) if vals else math.nan
     if problem.objective == "effort":  # the spec's own scenarios (the amplitude checks are scaled copies of one)
         return float(max(np.max(np.abs(s.u)) for s in ver.scenarios if "amplitude" not in s.metrics))
+    if problem.objective == "load_iae":  # the worst IAE after a load event (synth.analysis.load)
+        return float(max(s.metrics["load_iae"] for s in ver.scenarios if "load_iae" in s.metrics))
     spec_of = {sc.name: sc for sc in problem.scenarios}
     total = 0.0
     for s in ver.scenarios:
@@ -209,9 +251,38 @@ def simulate_scenario(problem: DesignProblem, design: Design, sc):
     if design.runner is not None:
         from ..sim.runner import simulate_runner
         return simulate_runner(problem.plant_ss(), design.runner, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
-                               disturbance=sc.disturbance, noise=sc.noise)
+                               disturbance=sc.disturbance, noise=sc.noise, load=sc.load)
     return simulate(problem.plant_ss(), design.controller, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
-                    disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup)
+                    disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup, load=sc.load)
+
+
+def rig_metrics(problem: DesignProblem, design: Design, sc, y) -> dict:
+    """A scenario's sensor-noise voltage (when required) and load metrics (when it has load events).
+
+    ``input_noise_rms_V``: noise_std x ||C S||_2 of the linear loop (for an MPC its unconstrained
+    law); ``loads``: per load event its peak error, IAE and recovery time, and the worst of each
+    (``load_peak_error``, ``load_iae``, ``load_recovery_time_s``) over the noise-free output ``y``.
+    """
+    from ..analysis.load import load_metrics
+    from ..analysis.noise import noise_to_input_h2
+    out = {}
+    rq = sc.requirements
+    if rq.input_noise_rms_max is not None:
+        out["input_noise_rms_V"] = float(sc.noise_std * noise_to_input_h2(problem.plant_ss(), design.controller))
+    if sc.load_events:
+        wins = sc.load_windows
+        lm = load_metrics(sc.t, sc.r, y, wins, problem.Ts, rq.recovery_band)
+        out["loads"] = [{"at_s": w.at_s, "value_V": w.value, "from_s": float(sc.t[min(w.k0, sc.t.size - 1)]),
+                         "window_s": float((w.k1 - w.k0) * problem.Ts), "peak_error": _j(float(lm["peak_error"][0, j])),
+                         "iae": _j(float(lm["iae"][0, j])),
+                         **({"recovery_time_s": _j(float(lm["recovery_time_s"][0, j]))}
+                            if rq.recovery_band is not None else {})}
+                        for j, w in enumerate(wins)]
+        out["load_peak_error"] = float(np.max(lm["peak_error"]))
+        out["load_iae"] = float(np.max(lm["iae"]))
+        if rq.recovery_band is not None:
+            out["load_recovery_time_s"] = float(np.max(lm["recovery_time_s"]))
+    return out
 
 
 def verify(problem: DesignProblem, design: Design) -> Verification:
@@ -242,7 +313,8 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
     plant = problem.plant
     unit = plant.output_unit
     loop = analyze_loop(plant.num, plant.den, design.num, design.den, plant.Ts, plant.band_hz,
-                        settling_band_pct=problem.requirements.settling_band)
+                        settling_band_pct=problem.requirements.settling_band,
+                        unmodelled=problem.requirements.unmodelled_dynamics)
     req = problem.requirements
     freq = []
     # internal stability from the full closed-loop realisation (observer and hidden modes included)
@@ -274,6 +346,7 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
         top = loop.margins.loop_gain_top_hz
         freq.append(RequirementResult("crossover", req.crossover_max, float(top), bool(top <= req.crossover_max), "Hz",
                                       "max", None, "highest frequency at which |L| >= 1 (last gain crossover)"))
+    freq += peak_requirements(req, loop.peaks, stable, unit)
     if req.zero_steady_state_error:
         if stable:
             T1 = float((Cy @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl)).item() + Dyr)
@@ -325,10 +398,11 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
                         det = f"{lbl}; {rq.settling_band:g} % band" if req.name == "settling_time" else lbl
                         reqs.append(_check(req.name, float(getattr(sm, req.metric)), lim, req.unit, req.kind,
                                            step=w.index, detail=det))
+        metrics.update(rig_metrics(problem, design, sc, tr.y))
         for req in by_scope(SCENARIO):
             lim = getattr(rq, req.field) if req.field else None
             if lim is not None:
-                reqs.append(_check(req.name, metrics[req.metric], lim, unit if req.unit == "output" else req.unit,
+                reqs.append(_check(req.name, metrics[req.metric], lim, req.unit.replace("output", unit),
                                    req.kind, detail=_SCENARIO_DETAIL[req.name]))
         if design.runner is not None and hasattr(design.runner, "stats"):
             st = design.runner.stats

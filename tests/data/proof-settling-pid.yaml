@@ -10,3 +10,6 @@ requirements:
 scenarios:
   - {name: step-0.6mm, duration: 10 s, reference: [{at: 1 s, value: 0.6 mm}]}
 expect_infeasible: [settling_time_physical_limit]
+amplitude_checks:
+  check: false
+  reason: "this spec exercises the physical-limit proof of its one step; its 0.3 s settling is not asked of other sizes"

@@ -45,13 +45,18 @@ Requirements and metrics (README definitions, re-derived here)
   max): the highest frequency in (0, Nyquist] with |L| >= 1 (last gain crossover; Nyquist when
   |L(-1)| >= 1; 0 when |L| < 1 everywhere), also ``verification.frequency.loop_gain_top_hz``;
   ``zero_steady_state_error``: |1 - T(1)| * 100 <= 1e-6 %, its certificate limit 1e-6.  Multi-plant
-  certificates carry them per plant (``plant``).
+  certificates carry them per plant (``plant``).  ``complementary_peak`` (Mt), ``disk_margin`` (balanced),
+  ``noise_gain`` (max |C S|) and ``unmodelled_dynamics`` (max |W T| < 1), and the frequency section's fields
+  of the same names, are re-derived in ``loop_peaks.py`` (checked where a certificate has them).
 * Uncertainty sets: members are checked to belong to their set; ``design_corners: true`` (gain,
   pole_radius) adds the design samples ``<plant>~<perturb>[lo]x<1 - amount>`` and ``[hi]x<1 + amount>``
   (:func:`design_corner`); every member's loop requirements are recomputed against its summary
   (:func:`_check_member_loops`), the worst member's scenarios are simulated (``worst_relative_slack`` =
   the smallest (limit - value)/|limit| (max) or (value - limit)/|limit| (min) over every requirement
   instance, -inf for a non-finite value; its listed failures, values to their 4 printed digits).
+  A gain set's ``gain_interval`` (the open interval of stable plant-gain factors) is re-derived by
+  bisection on the closed-loop roots, and rounding members of a ``zpk`` plant are redrawn from its
+  printed poles, zeros and gain (:mod:`uncertainty_sets`).
 * Non-finite numbers are the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON is checked).
 
 Verdict and excuses
@@ -106,6 +111,7 @@ from __future__ import annotations
 import copy
 import csv
 import hashlib
+import importlib.util
 import json
 import math
 import os
@@ -116,6 +122,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+# Mt, the balanced disk margin, the noise gain and max |W T|: re-derived in the sibling module (loaded by path, as
+# benchmarks/reference loads this file)
+_LP_SPEC = importlib.util.spec_from_file_location("_independent_loop_peaks", Path(__file__).with_name("loop_peaks.py"))
+loop_peaks = importlib.util.module_from_spec(_LP_SPEC)
+_LP_SPEC.loader.exec_module(loop_peaks)
+# the load loop, the noise H2 norm and the load metrics: re-derived in the sibling module (loaded the same way)
+_RIG_SPEC = importlib.util.spec_from_file_location("_independent_rig_scenarios",
+                                                   Path(__file__).with_name("rig_scenarios.py"))
+rig = importlib.util.module_from_spec(_RIG_SPEC)
+_RIG_SPEC.loader.exec_module(rig)
+rig._CHECKER = sys.modules[__name__]  # what it reads through the checker (quantities, YAML), without importing it
+# rounding members of a pole/zero table and the gain interval: the sibling module, loaded the same way
+_US_SPEC = importlib.util.spec_from_file_location("_independent_uncertainty_sets",
+                                                  Path(__file__).with_name("uncertainty_sets.py"))
+uncertainty_sets = importlib.util.module_from_spec(_US_SPEC)
+_US_SPEC.loader.exec_module(uncertainty_sets)
 
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
@@ -483,6 +506,7 @@ def build_plant(path) -> PlantModel:
         num, den = _c2d(_trim(cn), _trim(cd), Ts, method)
     else:
         raise ValueError(f"plant file {path}: the checker does not know the form use: {use!r}")
+    den = list(den) + [0.0] * rig.plant_input_delay(doc, Ts)  # input dead time: z^-N on the model
     num, den = normalise_tf(num, den)
     band = tuple(float(v) for v in doc.get("identified_band_hz", [0.0, math.inf]))
     p = PlantModel(doc.get("name", path.stem), tuple(num.tolist()), tuple(den.tolist()), Ts,
@@ -555,10 +579,12 @@ GLOBAL_REQ_KEYS = {"overshoot_max": "%", "undershoot_max": "%", "rise_time_max":
                    "zero_steady_state_error": None, "phase_margin_min": "deg", "gain_margin_min": "dB",
                    "tracking_error_max": "out", "commanded_voltage_max": "V", "saturated_time_max": "s",
                    "peak_sensitivity_max": "1", "crossover_max": "Hz"}
+GLOBAL_REQ_KEYS.update(loop_peaks.SPEC_KEYS)
 SSE_RESOLUTION_PCT = 1e-6       # zero_steady_state_error holds when |1 - T(1)| <= 1e-6 % (its certificate limit)
 # loop requirements of the spec: requirement name -> (limit key, kind)
 LOOP_REQ_KEYS = {"phase_margin": ("phase_margin_min", "min"), "gain_margin": ("gain_margin_min", "min"),
                  "peak_sensitivity": ("peak_sensitivity_max", "max"), "crossover": ("crossover_max", "max")}
+LOOP_REQ_KEYS.update(loop_peaks.LOOP_REQ_KEYS)
 SCEN_REQ_KEYS = {"overshoot_max": "%", "undershoot_max": "%", "rise_time_max": "s", "settling_time_max": "s", "tracking_error_max": "out",
                  "commanded_voltage_max": "V", "saturated_time_max": "s", "step_metrics": None}
 
@@ -1988,7 +2014,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
         digest = sha256_file(pf)
         cx.equal(f"plant {nm}", f"plant file sha256 of {row['file']}", digest, row.get("sha256"))
         try:
-            pm = build_plant(pf)
+            pm = rig.with_computation_delay(build_plant(pf), spec_file)
         except (ValueError, KeyError, TypeError) as exc:
             cx.problem(f"plant {nm}", f"cannot build plant: {exc}")
             return report
@@ -2007,6 +2033,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     if "Ts" in cert.get("controller", {}):
         cx.close("controller", "Ts", Ts, cert["controller"]["Ts"], rtol=1e-12, atol=0.0)
     spec = read_spec(spec_file, nominal.output_unit, Ts)
+    rig.augment(cx, spec, spec_file, cert, Ts, nominal.output_unit)
     for k in spec.unknown:
         cx.problem("spec", f"requirement key {k} is unknown to the checker (cannot verify it)")
     # the spec's plants must be the certificate's named plants, in order
@@ -2069,6 +2096,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                 continue
             if cs.get("plant") is not None and cs.get("plant") != pm.name:
                 cx.fail(nm, "scenario plant", pm.name, cs.get("plant"))
+            sc = rig.loaded(sc, pm)  # a load at the plant's input: G0 l added to the output disturbance
             if is_mpc:
                 if law is None:
                     ok_s = _check_mpc_scenario_without_law(cx, nm, sc, spec, pm, ctrl, cs)
@@ -2076,12 +2104,15 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                     if traj is None:
                         traj = _get_trajectories(cx, cert, root, trajectory_dir, synth_out_dir, cert_path,
                                                  spec_file)
-                    ok_s = _check_mpc_scenario(cx, nm, sc, spec, pm, law, cs, traj, qp_budget, c, entailed,
-                                               unexcused)
+                    ok_s = _check_mpc_scenario(cx, nm, sc, spec, pm, law, rig.strip(sc, cs), traj, qp_budget, c,
+                                               entailed, unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, rig.csv_output(traj, nm, cs), cs, ok_s, unexcused)
             else:
                 y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
                 _sensitivity(cx, nm, pm, ctrl, sc, spec, y, u)
-                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, cs, entailed, unexcused=unexcused)
+                ok_s = _compare_scenario(cx, nm, sc, spec, pm, y, u, uc, rig.strip(sc, cs), entailed,
+                                         unexcused=unexcused)
+                ok_s = rig.check(cx, nm, sc, pm, ctrl, y, cs, ok_s, unexcused)
                 _stepinfo_cross_check(cx, nm, sc, spec, pm, ctrl, y, u)
             sc_pass = sc_pass and ok_s
         fr_ok = _check_loop(cx, pm, ctrl, c, spec, freq, freq_reqs, multi, mi == 0, member_freq.get(pm.name),
@@ -3136,6 +3167,7 @@ def loop_requirements(pm: PlantModel, ctrl: Controller, c: dict, spec: SpecData,
     if lim.get("crossover_max") is not None:
         v = mg["loop_gain_top_hz"]
         reqs["crossover"] = (v, lim["crossover_max"], "max", bool(v <= lim["crossover_max"]))
+    reqs.update(loop_peaks.requirements(pm, c, lim, stable))   # Mt, disk margin, noise gain, max |W T|
     if lim.get("zero_steady_state_error"):
         if stable:
             T1 = float(C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D)
@@ -3207,6 +3239,7 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
                 unexcused.append(f"{where}: {nm} (omitted)")
     if is_nominal:
         _compare_margins(cx, where, mg, freq)
+        loop_peaks.compare(cx, where, pm, c, freq, spec.limits)
         if "stable" in freq:
             cx.equal(where, "stable", stable, freq["stable"])
         if freq.get("closed_loop_poles"):
@@ -3215,6 +3248,7 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
         _compare_margins(cx, where, mg, member, keys=("crossovers", "min_abs_phase_margin_deg", "gain_crossover_hz",
                                                       "peak_sensitivity", "peak_sensitivity_hz", "loop_gain_top_hz",
                                                       "phase_crossovers", "gain_margin_db", "phase_margin_deg"))
+        loop_peaks.compare(cx, where, pm, c, member, spec.limits)
         if "stable" in member:
             cx.equal(where, "member stable", stable, member["stable"])
     return ok
@@ -3223,7 +3257,8 @@ def _check_loop(cx: _Ctx, pm: PlantModel, ctrl: Controller, c: dict, spec: SpecD
 def _compare_margins(cx: _Ctx, where: str, mg: dict, cf: dict, keys=None) -> None:
     keys = keys or ("crossovers", "phase_crossovers", "phase_margin_deg", "gain_crossover_hz", "gain_margin_db",
                     "phase_crossover_hz", "min_abs_phase_margin_deg", "out_of_band_crossovers", "peak_sensitivity",
-                    "peak_sensitivity_hz", "disk_gain_margin", "disk_phase_margin_deg", "loop_gain_top_hz")
+                    "peak_sensitivity_hz", "disk_gain_margin", "disk_phase_margin_deg", "loop_gain_top_hz",
+                    "sensitivity_disk_gain_range", "sensitivity_disk_phase_margin_deg")  # the Ms pair, old or new name
     for k in keys:
         if k not in cf:
             continue
@@ -3252,9 +3287,10 @@ def _compare_margins(cx: _Ctx, where: str, mg: dict, cf: dict, keys=None) -> Non
                 cx.close(where, f"phase_crossovers[{i}].hz", a["hz"], b["hz"], stat="phase crossover hz")
                 cx.close(where, f"phase_crossovers[{i}].gain_margin_db", a["gain_margin_db"], b["gain_margin_db"],
                          rtol=0, atol=1e-6, stat="phase crossover GM dB")
-        elif k in ("disk_gain_margin", "disk_phase_margin_deg"):
+        elif k in ("disk_gain_margin", "disk_phase_margin_deg", "sensitivity_disk_gain_range",
+                   "sensitivity_disk_phase_margin_deg"):
             ms = mg["peak_sensitivity"]
-            if k == "disk_gain_margin":
+            if k in ("disk_gain_margin", "sensitivity_disk_gain_range"):
                 mine = [ms / (ms + 1), (ms / (ms - 1)) if ms > 1 else math.inf]
                 for i in range(2):
                     cx.close(where, f"{k}[{i}]", mine[i], cf[k][i], stat=k)
@@ -3460,7 +3496,8 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     gain: the base's num times one factor in 1 +/- amount, the base's den; pole_radius: den_i =
     base den_i f^i (every pole scaled by f in 1 +/- amount), num a multiple of the base's keeping its
     DC gain; rounding (base in ``tf`` form): every coefficient within half a unit of the last of
-    ``digits`` significant digits of the base's.  Interval members are not checked here.
+    ``digits`` significant digits of the base's; (base in ``zpk`` form) the member redrawn from the plant
+    file's printed poles, zeros and gain (:mod:`uncertainty_sets`).  Interval members are not checked here.
     ``corner`` (``"lo"``/``"hi"``): a design corner ``<plant>~<perturb>[lo|hi]x<factor>``, factor
     exactly 1 -/+ amount, num/den as :func:`design_corner` builds them (to PLANT_RTOL).
     """
@@ -3540,6 +3577,10 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
                 if abs(x - x0) > half * (1 + 1e-9) + 1e-15:
                     return (f"{what}[{k}] = {x!r} is not within half a unit of the {dig}th significant digit of "
                             f"the base's {x0!r}")
+    elif kind == "rounding" and base.form == "zpk" and u.get("digits") is not None and base.file:
+        zpk_rounding_problem = uncertainty_sets.zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
+        return zpk_rounding_problem(load_yaml(base.file), int(u["digits"]), int(u.get("seed", 0)), index, design,
+                                    num, den)
     return None
 
 
@@ -3713,6 +3754,9 @@ def _check_uncertainty(cx: _Ctx, unc: list, spec: SpecData, nominal: PlantModel,
                 cx.problem(f"{where} {m.get('member')}", f"member of {u.get('name')}: {why}")
         if u.get("breakdown") is not None:
             _check_breakdown(cx, where, u["breakdown"], mem, spec)
+        if u.get("gain_interval") is not None and su.get("perturb") == "gain":
+            check_gain_interval = uncertainty_sets.check_gain_interval  # by bisection on the closed-loop roots
+            check_gain_interval(cx, where, u["gain_interval"], c, base, quantity(su["amount"], "%") / 100.0, number)
         if mem:
             worst = min(mem, key=lambda m: (bool(m.get("passed")), number(m.get("worst_relative_slack"))))
             wm = u.get("worst_member") or {}
@@ -3880,9 +3924,10 @@ def _reverify_member(cx: _Ctx, where: str, wm: dict, spec: SpecData, nominal: Pl
     fails = []
     fail_vals = {}
     for sc in spec.scenarios:
+        sc = rig.loaded(sc, pm)
         y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
         vals = _scenario_values(sc, spec, y, u, uc, pm.Ts)
-        items = []
+        items = rig.member_items(sc, pm, ctrl, y)
         for ms in vals["steps"]:
             for rn, vk in STEP_REQ_VALUE.items():
                 lim = sc.limits.get(REQ_LIMIT_KEY[rn])
