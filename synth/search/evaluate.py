@@ -280,7 +280,7 @@ class BatchEvaluator:
         # requirements; each run with the voltage limits divided by the rung's scale of its loop (homogeneity)
         self.reach = None
         lad = problem.amplitude
-        if lad is not None:
+        if lad is not None and any(s.name == lad.source for s in self.scenarios):
             src = next(s for s in self.scenarios if s.name == lad.source)
             spec_src = next(s for s in problem.scenarios if s.name == lad.source)
             for c in (None,) + tuple(lad.multiples):

@@ -29,9 +29,9 @@ def amplitude_scenarios(problem: DesignProblem, design: Design) -> list:
     (None for the linear one), scale, linear_range_scale and reach_scale.
     """
     ladder = problem.amplitude
-    if ladder is None:
+    src = None if ladder is None else next((sc for sc in problem.scenarios if sc.name == ladder.source), None)
+    if src is None:  # off, or a problem whose scenarios were replaced (a diagnosis, a test): nothing to check
         return []
-    src = next(sc for sc in problem.scenarios if sc.name == ladder.source)
     lin = simulate(problem.plant_ss(), design.controller, src.t, src.r, disturbance=src.disturbance,
                    anti_windup=design.anti_windup)
     s_lin = float(linear_range_scale(lin.u_cmd, problem.u_min, problem.u_max)[0])
