@@ -17,7 +17,7 @@ from synth.verify.verifier import peak_requirements
 
 def _candidates(problem, n=12, seed=0):
     """The search box's starts and n random points of it (PID gains)."""
-    names, lo, hi, gains, starts, mode = pid_space(problem, PIDConfig(family="pid"))
+    names, lo, hi, gains, starts, mode, _ = pid_space(problem, PIDConfig(family="pid"))
     X = np.vstack([np.array(starts), lo + (hi - lo) * np.random.default_rng(seed).random((n, lo.size))])
     return gains(X)[:5]
 
