@@ -40,8 +40,9 @@ from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
 from .base import SAT_FACTOR_MAX, Design, EngineOptions, Tightening, engine_report, run_engine
 
-__all__ = ["PIDConfig", "pid_tf", "pid_realization", "synthesize", "reference_design", "scale_to_phase_margin",
-           "pid_batch", "pid_space", "synthesize_engine", "saturated_mode_factor"]
+__all__ = ["PIDConfig", "MeasurementFilter", "pid_tf", "pid_realization", "synthesize", "reference_design",
+           "scale_to_phase_margin", "pid_batch", "pid_space", "synthesize_engine", "saturated_mode_factor",
+           "measurement_filter", "measurement_filter_tf", "with_measurement_filter", "measurement_filter_box"]
 
 
 class GainBounds(StrictModel):
@@ -107,6 +108,18 @@ class SetpointWeights(StrictModel):
         return self
 
 
+class MeasurementFilter(StrictModel):
+    """``measurement_filter: {time_constant: 20 ms}``: F(s) = 1/(T_f s + 1)^2 on y_m with T_f fixed (s)."""
+
+    time_constant: Seconds = Field(description="T_f of F(s) = 1/(T_f s + 1)^2, s; at least Ts/10")
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if not (math.isfinite(self.time_constant) and 0 < self.time_constant <= 10):
+            raise ValueError("measurement_filter time_constant must be in (0, 10] s")
+        return self
+
+
 class PIDConfig(StrictModel):
     """The ``controller:`` block of a PID spec.
 
@@ -114,6 +127,8 @@ class PIDConfig(StrictModel):
     ``anti_windup``: ``auto`` (default: the saturated-mode factor 1 - Ts Ka Kc Ki is searched
     in [0, 0.98]), a fixed Ka, or ``{min, max}`` (Ka searched); in every case the engine keeps
     the factor in [0, 1), so the integrator rests on the limit instead of over-correcting.
+    ``measurement_filter``: ``false`` (default), ``true`` (F(s) = 1/(T_f s + 1)^2 on the measured
+    output, T_f searched in :func:`measurement_filter_box`) or ``{time_constant: 20 ms}`` (fixed).
     """
 
     family: Literal["pid"]
@@ -123,6 +138,7 @@ class PIDConfig(StrictModel):
     anti_windup: float | TunedKa | Literal["auto"] = "auto"
     gains: GainBounds = GainBounds()
     setpoint_weights: SetpointWeights = SetpointWeights()
+    measurement_filter: bool | MeasurementFilter = False
     method: Literal["engine", "nlp", "classical"] = "engine"
     engine: EngineOptions = EngineOptions()
     starts: int = Field(default=3, ge=1, le=10)
@@ -135,6 +151,12 @@ class PIDConfig(StrictModel):
             raise ValueError("derivative_filter must be in (0, 10] s")
         if isinstance(self.anti_windup, float) and self.anti_windup < 0:
             raise ValueError("anti_windup gain Ka must not be negative")
+        if self.form == "tustin" and self.derivative and self.measurement_filter is not False:
+            # the bilinear filter's double zero at z = -1 cancels the (5-1) derivative's pole there: the loop would
+            # keep a mode on the unit circle that no feedback moves
+            raise ValueError("form tustin with a measurement_filter needs derivative: false (the filter's zeros at "
+                             "z = -1 cancel the derivative's pole there, leaving a closed-loop pole on the unit "
+                             "circle); use form zoh for a filtered PID with a derivative")
         if self.method != "engine":
             sw = self.setpoint_weights
             if isinstance(sw.b, tuple) or isinstance(sw.c, tuple) or sw.b != 1.0 or sw.c != 1.0:
@@ -143,6 +165,9 @@ class PIDConfig(StrictModel):
                 raise ValueError(f"method {self.method} needs a fixed derivative_filter (a time, not a range)")
             if self.anti_windup == "auto":
                 raise ValueError(f"method {self.method} needs anti_windup as a number or {{min, max}}, not auto")
+            if self.measurement_filter is not False:
+                raise ValueError(f"method {self.method} designs the PID without a measurement filter: the filter "
+                                 "needs the engine")
         return self
 
 
@@ -203,19 +228,130 @@ def pid_realization(Kc, Kp, Ki, Kd, Ka, Ts, T=0.01, form="zoh", b=1.0, c=1.0):
     return DiscreteSS(A=A, B=B2, C=C, D=D2), np.array([Ts * Ka, 0.0])
 
 
-def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method, b=1.0, c=1.0) -> Design:
+# ---------------------------------------------------------------------------------------------------------------
+# Measurement filter F(s) = 1/(T_f s + 1)^2 on y_m (``measurement_filter``)
+# ---------------------------------------------------------------------------------------------------------------
+def measurement_filter(form: str, Ts: float, Tf: float) -> DiscreteSS:
+    """The PID's measurement filter F(s) = 1/(T_f s + 1)^2, discretised as the PID's form: y_m -> y_f.
+
+    ``zoh`` (the form of (6-1), whose derivative filter is the ZOH equivalent of s/(T s + 1)): the
+    exact zero-order-hold equivalent of F, states the two first-order stages of the cascade
+    T_f x1' = y - x1, T_f x2' = x1 - x2 (x2 = y_f), with a = exp(-Ts/T_f), h = Ts/T_f::
+
+        A = a [[1, 0], [h, 1]],  B = [1 - a, 1 - a - h a],  C = [0, 1],  D = 0
+
+    (F(z) = ((1 - a - h a) z + a^2 - a + h a) / (z - a)^2: one sample of delay, as every ZOH
+    equivalent of a strictly proper filter). ``tustin`` ((5-1), whose derivative is the bilinear
+    map): the bilinear map of each stage, alpha = (2 T_f - Ts)/(2 T_f + Ts), beta = Ts/(2 T_f + Ts),
+    stage x' = alpha x + (1 - alpha) v, output (1 - beta) x + beta v, so F(z) = (beta (z + 1)/(z - alpha))^2
+    (a double zero at Nyquist). In both, each state is a stage's output and sits at y at rest (DC gain 1).
+
+    Parameters
+    ----------
+    form : {'zoh', 'tustin'}
+    Ts, Tf : float
+        Sample time and filter time constant, s.
+
+    Returns
+    -------
+    DiscreteSS
+        Two states, input y_m and output y_f in the plant's output unit.
+    """
+    if form == "tustin":
+        al, be = (2 * Tf - Ts) / (2 * Tf + Ts), Ts / (2 * Tf + Ts)
+        A = np.array([[al, 0.0], [(1 - be) * (1 - al), al]])
+        return DiscreteSS(A=A, B=np.array([1 - al, be * (1 - al)]), C=np.array([be * (1 - be), 1 - be]), D=be * be)
+    a, h = math.exp(-Ts / Tf), Ts / Tf
+    return DiscreteSS(A=np.array([[a, 0.0], [h * a, a]]), B=np.array([1 - a, 1 - a - h * a]), C=np.array([0.0, 1.0]),
+                      D=0.0)
+
+
+def measurement_filter_tf(form: str, Ts: float, Tf: float) -> tuple[np.ndarray, np.ndarray]:
+    """F(z) = num/den of :func:`measurement_filter`, descending powers of z (dimensionless, F(1) = 1)."""
+    if form == "tustin":
+        al, be = (2 * Tf - Ts) / (2 * Tf + Ts), Ts / (2 * Tf + Ts)
+        return be * be * np.array([1.0, 2.0, 1.0]), np.array([1.0, -2 * al, al * al])
+    a, h = math.exp(-Ts / Tf), Ts / Tf
+    return np.array([1 - a - h * a, a * a - a + h * a]), np.array([1.0, -2 * a, a * a])
+
+
+def with_measurement_filter(ss: DiscreteSS, aw, filt: DiscreteSS) -> tuple[DiscreteSS, np.ndarray]:
+    """The controller ``ss`` fed y_f = F y_m instead of y_m; the reference goes straight in.
+
+    States [controller; filter] (the filter's states last), a two-input realisation (r, y_m)::
+
+        A = [[Ap, Bpy Cf], [0, Af]],  Br = [Bpr; 0],  By = [Bpy Df; Bf],  C = [Cp, Dpy Cf],
+        Dr = Dpr,  Dy = Dpy Df
+
+    The back-calculation vector gets zeros on the filter states: the filter measures, it does not
+    wind up, so while the voltage is clamped its poles stay where they are.
+    """
+    from ..sim.closedloop import two_input
+    B2, D2 = two_input(ss)
+    m, nf = ss.n, filt.n
+    Af, Bf, Cf = (np.asarray(v, float) for v in (filt.A, filt.B, filt.C))
+    Cf = Cf.reshape(nf)
+    Df = float(filt.D)
+    A = np.zeros((m + nf, m + nf))
+    A[:m, :m] = np.asarray(ss.A, float).reshape(m, m)
+    A[:m, m:] = np.outer(B2[:, 1], Cf)
+    A[m:, m:] = Af.reshape(nf, nf)
+    B = np.zeros((m + nf, 2))
+    B[:m, 0] = B2[:, 0]
+    B[:m, 1] = B2[:, 1] * Df
+    B[m:, 1] = Bf.reshape(nf)
+    C = np.concatenate([np.asarray(ss.C, float).reshape(m), D2[1] * Cf])
+    D = np.array([D2[0], D2[1] * Df])
+    # + 0.0: a product with a zero coefficient is -0.0 for a negative factor; the certificate shows 0
+    return (DiscreteSS(A=A + 0.0, B=B + 0.0, C=C + 0.0, D=D + 0.0),
+            np.concatenate([np.asarray(aw, float).reshape(m), np.zeros(nf)]))
+
+
+def measurement_filter_box(problem: DesignProblem) -> tuple[float, float]:
+    """(lower, upper) of the T_f the engine searches with ``measurement_filter: true``, s.
+
+    From one sample time Ts (a faster filter does nothing a sampled loop can see) to the plant's
+    slowest time constant tau of :func:`_scales` (a filter slower than the plant slows the loop
+    below what the plant allows), and at least a decade: [Ts, max(tau, 10 Ts)]. Searched on a
+    log scale, as the derivative filter.
+    """
+    _, tau = _scales(problem)
+    return problem.Ts, max(tau, 10.0 * problem.Ts)
+
+
+def _filter_time(problem: DesignProblem, cfg) -> float | None:
+    """The spec's fixed T_f (s), or None (no filter, or a searched one)."""
+    mf = cfg.measurement_filter
+    return float(mf.time_constant) if isinstance(mf, MeasurementFilter) else None
+
+
+def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method, b=1.0, c=1.0, Tf=None) -> Design:
     Ts = problem.Ts
     _, g = _filter(cfg_form, Ts, T)
     if abs(Kd * g) <= 1e-9 * max(abs(Kp), abs(Ki) * Ts, 1e-300):
         Kd = 0.0  # numerically zero: drop the derivative state rather than keep a near-cancelled mode
     ss, aw = pid_realization(Kc, Kp, Ki, Kd, Ka, Ts, T, cfg_form, b, c)
     num, den = pid_tf(Kc, Kp, Ki, Kd, Ts, T, cfg_form)
+    if Tf is not None:  # the loop, and so every margin, is C F G: num/den is the filtered feedback path
+        ss, aw = with_measurement_filter(ss, aw, measurement_filter(cfg_form, Ts, Tf))
+        fnum, fden = measurement_filter_tf(cfg_form, Ts, Tf)
+        num, den = np.polymul(num, fnum), np.polymul(den, fden)
     params = {"form": cfg_form, "Kc": float(Kc), "Kp": float(Kp), "Ki": float(Ki), "Kd": float(Kd),
               "T": float(T), "Ka": float(Ka), "b": float(b), "c": float(c),
               "setpoint_weights": "u = Kc (Kp (b r - y) + Ki I(r - y) + Kd D(c r - y)); num/den: the feedback path",
               "saturated_mode_factor": saturated_mode_factor(Kc, Ki, Ka, Ts),
               "saturated_mode": "integrator factor per sample while the voltage is clamped, 1 - Ts Ka Kc Ki; "
                                 "in [0, 1): relaxes onto the limit"}
+    if Tf is not None:  # only a filtered PID carries these keys: every unfiltered certificate stays as it was
+        disc = ("ZOH equivalent (the form of (6-1))" if cfg_form == "zoh"
+                else "bilinear map of each stage (the form of (5-1))")
+        params.update({
+            "T_f": float(Tf),
+            "measurement_filter": f"y_f = F y_m, F(s) = 1/(T_f s + 1)^2, {disc}; the PID acts on r and y_f (the "
+                                  "reference is not filtered: it carries no sensor noise, and filtering it would "
+                                  "only delay the setpoint response); num/den: C(z) F(z)",
+            "state_order": ("integrator, " + ("derivative filter, " if ss.n == 4 else "")
+                            + "measurement filter stage 1, measurement filter output y_f")})
     return Design("pid", params, ss, aw, num, den, solver, method)
 
 
@@ -417,24 +553,65 @@ def saturated_mode_factor(Kc, Ki, Ka, Ts) -> float:
 
 
 class PIDResponse:
-    """C(z) = Kp + Ki Ts/(z-1) + Kd g (z-1)/(z-a) of a batch of PIDs, evaluated pointwise (exact)."""
+    """C(z) = Kp + Ki Ts/(z-1) + Kd g (z-1)/(z-a) of a batch of PIDs, evaluated pointwise (exact).
 
-    def __init__(self, Kp, Ki, Kd, a, g, Ts):
+    ``filt``: (n2, n1, n0, d1, d0) arrays of the measurement filters F(z) = (n2 z^2 + n1 z + n0)/(z^2 + d1 z + d0)
+    (:func:`_filter_rows`); the response is then C F, the filtered loop's feedback path.
+    """
+
+    def __init__(self, Kp, Ki, Kd, a, g, Ts, filt=None):
         self.Kp, self.Ki, self.Kd, self.a, self.g, self.Ts = Kp, Ki, Kd, a, g, Ts
+        self.filt = filt
 
     def at(self, rows, z):
         r = rows
-        return self.Kp[r] + self.Ki[r] * self.Ts / (z - 1.0) + self.Kd[r] * self.g[r] * (z - 1.0) / (z - self.a[r])
+        c = self.Kp[r] + self.Ki[r] * self.Ts / (z - 1.0) + self.Kd[r] * self.g[r] * (z - 1.0) / (z - self.a[r])
+        if self.filt is None:
+            return c
+        n2, n1, n0, d1, d0 = (v[r] for v in self.filt)
+        return c * (((n2 * z + n1) * z + n0) / ((z + d1) * z + d0))
 
     def grid(self, z):
         """(B, F): every controller at every point of ``z``."""
         zz = z[None, :]
-        return (self.Kp[:, None] + self.Ki[:, None] * (self.Ts / (zz - 1.0))
-                + (self.Kd * self.g)[:, None] * (zz - 1.0) / (zz - self.a[:, None]))
+        c = (self.Kp[:, None] + self.Ki[:, None] * (self.Ts / (zz - 1.0))
+             + (self.Kd * self.g)[:, None] * (zz - 1.0) / (zz - self.a[:, None]))
+        if self.filt is None:
+            return c
+        n2, n1, n0, d1, d0 = (v[:, None] for v in self.filt)
+        return c * (((n2 * zz + n1) * zz + n0) / ((zz + d1) * zz + d0))
 
 
-def pid_batch(Kp, Ki, Kd, T, Ka, Ts, form="zoh", b=1.0, c=1.0):
-    """A :class:`~synth.search.evaluate.ControllerBatch` of PIDs (Kc = 1) in the realisation of :func:`pid_realization`."""
+def _filter_rows(form: str, Ts: float, Tf: np.ndarray):
+    """Per controller: the measurement filter's realisation (Af, Bf, Cf, Df) of :func:`measurement_filter` and
+    the coefficients (n2, n1, n0, d1, d0) of F(z) = (n2 z^2 + n1 z + n0)/(z^2 + d1 z + d0), as arrays."""
+    B = Tf.size
+    Af = np.zeros((B, 2, 2))
+    if form == "tustin":
+        al, be = (2 * Tf - Ts) / (2 * Tf + Ts), Ts / (2 * Tf + Ts)
+        Af[:, 0, 0] = Af[:, 1, 1] = al
+        Af[:, 1, 0] = (1 - be) * (1 - al)
+        Bf = np.stack([1 - al, be * (1 - al)], axis=1)
+        Cf = np.stack([be * (1 - be), 1 - be], axis=1)
+        Df = be * be
+        coef = (be * be, 2 * be * be, be * be, -2 * al, al * al)
+    else:
+        a, h = np.exp(-Ts / Tf), Ts / Tf
+        Af[:, 0, 0] = Af[:, 1, 1] = a
+        Af[:, 1, 0] = h * a
+        Bf = np.stack([1 - a, 1 - a - h * a], axis=1)
+        Cf = np.stack([np.zeros(B), np.ones(B)], axis=1)
+        Df = np.zeros(B)
+        coef = (np.zeros(B), 1 - a - h * a, a * a - a + h * a, -2 * a, a * a)
+    return Af, Bf, Cf, Df, coef
+
+
+def pid_batch(Kp, Ki, Kd, T, Ka, Ts, form="zoh", b=1.0, c=1.0, Tf=None):
+    """A :class:`~synth.search.evaluate.ControllerBatch` of PIDs (Kc = 1) in the realisation of :func:`pid_realization`.
+
+    ``Tf`` (s, one per PID): each with the measurement filter of :func:`with_measurement_filter`
+    (states: integrator, derivative filter, the filter's two stages).
+    """
     Kp, Ki, Kd, T, Ka = (np.asarray(v, float) for v in (Kp, Ki, Kd, T, Ka))
     b = np.broadcast_to(np.asarray(b, float), Kp.shape)
     c = np.broadcast_to(np.asarray(c, float), Kp.shape)
@@ -453,7 +630,20 @@ def pid_batch(Kp, Ki, Kd, T, Ka, Ts, form="zoh", b=1.0, c=1.0):
     C = np.stack([Ki, Kd * g * (a - 1.0)], axis=1)
     D = Kp + Kd * g
     Baw = np.stack([Ts * Ka, np.zeros(B)], axis=1)
-    return ControllerBatch(A, Br, By, C, Kp * b + Kd * g * c, -D, Baw, PIDResponse(Kp, Ki, Kd, a, g, Ts))
+    if Tf is None:
+        return ControllerBatch(A, Br, By, C, Kp * b + Kd * g * c, -D, Baw, PIDResponse(Kp, Ki, Kd, a, g, Ts))
+    # the batched with_measurement_filter: the PID's y input fed by the filter's output
+    Af, Bf, Cf, Df, coef = _filter_rows(form, Ts, np.broadcast_to(np.asarray(Tf, float), Kp.shape).copy())
+    A4 = np.zeros((B, 4, 4))
+    A4[:, :2, :2] = A
+    A4[:, :2, 2:] = By[:, :, None] * Cf[:, None, :]
+    A4[:, 2:, 2:] = Af
+    Br4 = np.concatenate([Br, np.zeros((B, 2))], axis=1)
+    By4 = np.concatenate([By * Df[:, None], Bf], axis=1)
+    C4 = np.concatenate([C, -D[:, None] * Cf], axis=1)
+    Baw4 = np.concatenate([Baw, np.zeros((B, 2))], axis=1)
+    return ControllerBatch(A4, Br4, By4, C4, Kp * b + Kd * g * c, -D * Df, Baw4,
+                           PIDResponse(Kp, Ki, Kd, a, g, Ts, coef))
 
 
 def _scales(problem):
@@ -607,7 +797,21 @@ def pid_space(problem: DesignProblem, cfg: PIDConfig):
         x = np.array([math.log10(tau / tc), math.log10(tau / tc), 0.0, 0.5 * (lo[3] + hi[3]), 0.5 * (lo[4] + hi[4]),
                       0.5 * (lo[5] + hi[5]), 0.5 * (lo[6] + hi[6])])
         starts.append(np.clip(x, lo, hi))
+    if cfg.measurement_filter is not False:
+        # one more coordinate, last, so an unfiltered PID's box (and design) is the one it always was
+        fixed = _filter_time(problem, cfg)
+        flo, fhi = (fixed, fixed) if fixed is not None else measurement_filter_box(problem)
+        lo, hi = np.append(lo, math.log10(flo)), np.append(hi, math.log10(fhi))
+        names.append("log10 T_f/s")
+        # the starts are tuned as unfiltered loops: the fastest filter is the closest to them
+        starts = [np.append(x, lo[7]) for x in starts]
     return names, lo, hi, gains, starts, ka_mode
+
+
+def filter_times(X) -> np.ndarray | None:
+    """T_f (s) of the engine's points X of a filtered PID's box (:func:`pid_space`), or None without the coordinate."""
+    X = np.atleast_2d(X)
+    return 10.0 ** X[:, 7] if X.shape[1] > 7 else None
 
 
 def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
@@ -631,7 +835,7 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
             # Ka = 0 is no back-calculation at all, the user's choice (a loop that never saturates): its factor is
             # 1 by definition, not a fault, and verification holds such a design to nothing about it
             extra = np.where(Ka == 0.0, 0.0, extra)
-        return pid_batch(Kp, Ki, Kd, T, Ka, Ts, cfg.form, b, c), extra
+        return pid_batch(Kp, Ki, Kd, T, Ka, Ts, cfg.form, b, c, filter_times(X)), extra
 
     parts = []
     if lo[2] < 0 < hi[2]:
@@ -645,9 +849,13 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
     K0, tau = _scales(problem)
     for merit, x in [(res.merit, res.x)] + [(m, x) for m, x in res.archive_best[1:6] if m < INFEASIBLE_BASE]:
         Kp, Ki, Kd, T, Ka, b, c = (float(v[0]) for v in gains(x[None, :]))
+        tf = filter_times(x)
+        if tf is not None and _filter_time(problem, cfg) is not None:
+            tf = [_filter_time(problem, cfg)]  # the spec's time exactly, not through its log10
         solver = engine_report(res, settings, names, lo, hi, x, merit, problem, K0=K0, tau_s=tau, Ts=Ts,
                                anti_windup=ka_mode, form=cfg.form)
-        designs.append(_design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, T, solver, "engine", b, c))
+        designs.append(_design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, T, solver, "engine", b, c,
+                               None if tf is None else float(tf[0])))
     # the synthesis stage verifies them exactly in this order and keeps the first that passes
     return replace(designs[0], alternatives=tuple(designs[1:]))
 

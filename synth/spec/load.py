@@ -128,6 +128,12 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
     total = 0
     scenarios = []
     Ts = plant.Ts
+    mf = getattr(spec.controller, "measurement_filter", None)
+    if getattr(mf, "time_constant", None) is not None and mf.time_constant < Ts / 10:
+        # a filter ten times faster than the sampling is below what the samples resolve (and its Tustin pole nears -1)
+        raise SpecError(f"measurement_filter time_constant {mf.time_constant:g} s is below Ts/10 = {Ts / 10:g} s of "
+                        f"plant {plant.name!r}: the filter would do nothing the samples can see",
+                        position_of(data, ("controller", "measurement_filter", "time_constant"), spath))
     for i, sc in enumerate(spec.scenarios):
         N = int(math.floor(sc.duration / Ts + 1e-9)) + 1
         total += N

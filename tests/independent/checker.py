@@ -2373,6 +2373,11 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
     aw_spec = sc_.get("anti_windup")
     if isinstance(aw_spec, (int, float)) and not isinstance(aw_spec, bool):
         cx.close(where, "Ka (spec anti_windup)", float(aw_spec), Ka, rtol=1e-12, atol=0)
+    # measurement filter y_f = F y_m (tests/independent/pid_filter.py): the feedback path is C F, the reference not
+    from . import pid_filter as pf_
+    Tf = c.get("T_f")
+    pf_.check_filter_spec(cx, where, sc_.get("measurement_filter"), Tf, Ts, quantity)
+    Tf = float(Tf) if isinstance(Tf, (int, float)) and Tf > 0 else None
     # --- transfer functions from the parameters vs the realisation
     f = freq_grid(Ts)
     th = 2 * math.pi * f * Ts
@@ -2380,6 +2385,8 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
     I, D, g, pole = _pid_parts(form, Ts, T if T > 0 else 1.0, z)
     LD = np.longdouble
     Cfb = LD(Kc) * (LD(Kp) + LD(Ki) * I + LD(Kd) * D)
+    if Tf is not None:
+        Cfb = Cfb * pf_.filter_response(form, Ts, Tf, z)
     Cr = LD(Kc) * (LD(Kp) * LD(b) + LD(Ki) * I + LD(Kd) * LD(cw) * D)
     Sfb = -_ld_ss_response(ctrl.A, ctrl.By, ctrl.C, ctrl.Dy, z)
     Sr = _ld_ss_response(ctrl.A, ctrl.Br, ctrl.C, ctrl.Dr, z)
@@ -2392,7 +2399,9 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
     # --- explicit entries: feedthroughs, per-mode input weights
     cx.close(where, "Dr = Kc (Kp b + Kd g c)", Kc * (Kp * b + Kd * g * cw), ctrl.Dr, rtol=1e-12, atol=1e-12,
              stat="pid Dr")
-    cx.close(where, "Dy = -Kc (Kp + Kd g)", -Kc * (Kp + Kd * g), ctrl.Dy, rtol=1e-12, atol=1e-12, stat="pid Dy")
+    Finf = 1.0 if Tf is None else pf_.filter_feedthrough(form, Ts, Tf)
+    cx.close(where, "Dy = -Kc (Kp + Kd g) F(inf)", -Kc * (Kp + Kd * g) * Finf, ctrl.Dy, rtol=1e-12, atol=1e-12,
+             stat="pid Dy")
     if not ctrl.two_input and (b != 1.0 or cw != 1.0):
         cx.problem(where, f"error-driven realisation although b = {b!r}, c = {cw!r} (it realises b = c = 1)")
     if ctrl.m:
@@ -2405,6 +2414,13 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
             is_int = abs(l_ - 1.0) < 1e-9
             weight = 1.0 if is_int else cw
             ratio = -wr / wy
+            if Tf is not None:  # a PID mode sees y_m through the filter: weight / F(lambda); a filter mode no r
+                weight, is_f = pf_.mode_weight(form, Ts, Tf, l_, weight)
+                if is_f:
+                    if abs(ratio) > 1e-9:
+                        cx.fail(where, f"reference weight of a measurement filter mode (eigenvalue {complex(l_):.6g})"
+                                       ": -w Br / w By", ratio.real, 0.0, "the filter is on y_m only")
+                    continue
             _record("pid per-mode reference weight (filter: c, integrator: 1)", weight, ratio.real, cx.name, where)
             if abs(ratio - weight) > 1e-9 * max(1.0, abs(weight)):
                 cx.fail(where, f"reference weight of the {'integrator' if is_int else 'filter'} mode "
@@ -2418,7 +2434,10 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
             cx.fail(where, "saturated_mode_factor 1 - Ts Ka Kc Ki in [0, 1)", fac, c.get("saturated_mode_factor"))
         ev = np.linalg.eigvals(ctrl.A - np.outer(ctrl.Baw, ctrl.C))
         want = [fac] + ([pole] if ctrl.m > 1 else [])
-        if len(want) == ctrl.m:
+        if Tf is not None:
+            want = [fac] + ([pole] if ctrl.m > 3 else [])
+            pf_.check_filter_poles(cx, where, ev, want, form, Ts, Tf)
+        elif len(want) == ctrl.m:
             from scipy.optimize import linear_sum_assignment
             Dm = np.abs(np.asarray(ev)[:, None] - np.asarray(want, complex)[None, :])
             ii, jj = linear_sum_assignment(Dm)

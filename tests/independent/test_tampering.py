@@ -678,3 +678,69 @@ def test_time_constant_members_are_checked_against_the_definition(tmp_path):
     m["member"] = re.sub(r"x\d\.\d{4}$", new, m["member"])
     msg = _fails(_write(tmp_path, "tc", bad), spec_path=spec)
     assert "does not round to the name's" in msg, msg
+
+
+# ------------------------------------------------------------------------------------------------
+# a PID with a measurement filter (no committed spec has one: compile one)
+# ------------------------------------------------------------------------------------------------
+FILTERED_PLANT = """\
+name: lag-0.2s
+description: first-order lag 2/(0.2 s + 1) mm/V
+quantity: position
+input_unit: V
+output_unit: mm
+sample_time: 0.01
+discretization: zoh
+identified_band_hz: [0.01, 20]
+published:
+  ct_tf: {num: [2], den: [0.2, 1], source: test}
+use: ct_tf
+use_reason: a test model written for the test suite
+provenance: written for the test of a filtered PID
+"""
+FILTERED_SPEC = """\
+plant: lag-0.2s.yaml
+controller: {family: pid, setpoint_weights: {c: 0}, measurement_filter: {time_constant: 20 ms},
+             engine: {population: 10, generations: 4, local_evaluations: 30}}
+actuator: {min: -5 V, max: 5 V}
+requirements: {overshoot_max: 10 %, settling_time_max: 1 s, zero_steady_state_error: true, phase_margin_min: 45 deg}
+scenarios:
+  - {name: step, duration: 1.5 s, reference: [{at: 0.1 s, value: 1 mm}]}
+"""
+
+
+@pytest.fixture(scope="module")
+def filtered_cert(tmp_path_factory):
+    """``synth compile`` of a filtered PID on a first-order lag (subprocess), with its spec and plant."""
+    import subprocess
+    import sys
+    base = tmp_path_factory.mktemp("filtered")
+    (base / "lag-0.2s.yaml").write_text(FILTERED_PLANT, encoding="utf-8")
+    spec = base / "filtered-pid.yaml"
+    spec.write_text(FILTERED_SPEC, encoding="utf-8")
+    exe = Path(sys.executable).parent / "synth"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
+    p = subprocess.run(cmd + ["compile", spec.name, "--out", "out", "--controllers", "ctl", "--no-report"],
+                       cwd=base, capture_output=True, text=True, timeout=900, check=False)
+    path = base / "ctl" / "filtered-pid.json"
+    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return path, spec
+
+
+@pytest.mark.parametrize("edit", ["T_f scaled", "T_f removed"])
+def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
+    """The checker rebuilds the filtered PID from the parameters; T_f moved (or dropped) is caught."""
+    path, spec = filtered_cert
+    cert = json.loads(path.read_text(encoding="utf-8"))
+    assert cert["controller"]["T_f"] == 0.02
+    kw = {"root": spec.parent, "plant_dir": spec.parent, "spec_path": spec}
+    if edit == "T_f scaled":
+        check_certificate(path, **kw)  # the certificate as written passes
+        cert["controller"]["T_f"] = 0.022
+    else:
+        del cert["controller"]["T_f"]
+    msg = _fails(_write(tmp_path, "filtered-pid", cert), **kw)
+    assert "feedback path Kc (Kp + Ki I + Kd D) vs -(y_m -> u) of state_space" in msg, msg
+    want = ("T_f (spec measurement_filter.time_constant)" if edit == "T_f scaled"
+            else "the spec asks for measurement_filter")
+    assert want in msg, msg
