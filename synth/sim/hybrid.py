@@ -85,8 +85,17 @@ def bumpless_state(ctrl: DiscreteSS, w: np.ndarray, u_target: float) -> np.ndarr
     else:  # defective A (repeated modes): least-squares steady state, integrator from the null space of I - A
         M = np.eye(ctrl.n) - ctrl.A
         x = np.linalg.lstsq(M, bw, rcond=None)[0]
-        _, sv, Vt = np.linalg.svd(M)
+        U, sv, Vt = np.linalg.svd(M)
         v = Vt[-1] if sv[-1] < 1e-9 else None
+        if v is not None and (ctrl.n == 1 or sv[-2] >= 1e-9):
+            # one simple integrator beside repeated other modes (a PID's measurement filter is a double pole):
+            # every other mode at its steady value, as in the modal branch. P1 = v w'/(w' v) projects on the
+            # integrator (w its left null vector); (M + P1) x = (I - P1) B w has the solution with P1 x = 0
+            wl = U[:, -1]
+            wv = float(wl @ v)
+            if abs(wv) > 1e-9:
+                P1 = np.outer(v, wl) / wv
+                x = np.linalg.solve(M + P1, bw - P1 @ bw)
     miss = u_target - float(C @ x + D2 @ w)
     if v is not None and abs(float(C @ v)) > 1e-12:
         return x + v * miss / float(C @ v)

@@ -533,3 +533,44 @@ def test_mpc_float_build_replays_within_its_bound(tmp_path):
     assert rep["scalar"] == "float" and rep["passed"], rep
     assert 1e-9 < rep["closed_form_max_abs_du_V"] <= 1e-4 and rep["qp_max_abs_du_V"] <= 1e-4
     assert all(s["counts_agree"] for s in rep["scenarios"])
+
+
+# ------------------------------------------------------------------------------------------------
+# a PID with a measurement filter (tests/data/filtered-pid.yaml, compiled here: no committed lock has one)
+# ------------------------------------------------------------------------------------------------
+FILTERED = "tests/data/filtered-pid.yaml"
+
+
+def test_filtered_pid_exports_and_replays_the_verified_run(tmp_path):
+    """The filter's states are in the C law; the replay (a noisy scenario, fed its noise) is the verified run to
+    1e-9 V, and init_bumpless starts the filter at the measurement."""
+    import synth
+    from synth.export.c import export_c, replay_exported
+    ctl = tmp_path / "ctl"
+    assert synth.compile(synth.load_spec(FILTERED), out_dir=tmp_path / "b", controllers_dir=ctl).verdict == "pass"
+    (src, d), = export_c([FILTERED], tmp_path / "c", controllers=ctl)
+    S = src.stem
+    assert S == "filtered_pid" and src.law.n in (3, 4)
+    h = (d / f"{S}.h").read_text()
+    assert "T_f 0.02" in h and "measurement filter stage 1, measurement filter output y_f" in h
+    rep = replay_exported(src, d)
+    assert rep["passed"] and rep["max_abs_du_V"] <= 1e-9, rep
+    assert [s["name"] for s in rep["scenarios"]] == ["step-noisy"]  # fed its noise column
+    lib = _shared(d, tmp_path, S)
+
+    class State(ctypes.Structure):
+        _fields_ = [("x", ctypes.c_double * src.law.n)]
+
+    bumpless, step = getattr(lib, f"{S}_init_bumpless"), getattr(lib, f"{S}_step")
+    bumpless.argtypes = [ctypes.POINTER(State), ctypes.c_double, ctypes.c_double, ctypes.c_double]
+    step.argtypes = [ctypes.POINTER(State), ctypes.c_double, ctypes.c_double]
+    step.restype = ctypes.c_double
+    s = State()
+    for r, y, u in [(0.4, 0.4, 0.2), (0.6, 0.5, 1.0)]:
+        bumpless(ctypes.byref(s), r, y, u)
+        x = np.array(s.x[:])
+        assert np.allclose(x, bumpless_state(src.law.ss(), np.array([r, y]), u), atol=1e-12)
+        assert np.allclose(x[-2:], y, atol=1e-12)  # both filter stages at the measurement: no filter transient
+        assert abs(step(ctypes.byref(s), r, y) - u) <= 1e-12
+        if r == y:
+            assert max(abs(step(ctypes.byref(s), r, y) - u) for _ in range(200)) <= 1e-9

@@ -55,3 +55,125 @@ def test_batch_realisation_equals_the_single_one():
 def test_saturated_mode_factor_definition():
     from synth.families.pid import saturated_mode_factor
     assert saturated_mode_factor(1.0, 10.0, 5.0, 0.004) == pytest.approx(1 - 0.004 * 5.0 * 10.0)
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# measurement filter F(s) = 1/(T_f s + 1)^2 on y_m
+# ------------------------------------------------------------------------------------------------------------------
+FILTERED = "tests/data/filtered-pid.yaml"
+
+
+@pytest.mark.parametrize("form", ["zoh", "tustin"])
+def test_measurement_filter_is_the_form_s_discretisation_of_the_second_order_lag(form):
+    import control
+    from synth.families.pid import measurement_filter, measurement_filter_tf
+    Ts, Tf = 0.01, 0.03
+    F = measurement_filter(form, Ts, Tf)
+    num, den = measurement_filter_tf(form, Ts, Tf)
+    ref = control.sample_system(control.tf([1.0], [Tf * Tf, 2 * Tf, 1.0]), Ts, method="zoh" if form == "zoh"
+                                else "bilinear")
+    z = np.exp(2j * np.pi * np.array([0.0, 0.5, 5.0, 20.0, 49.9]) * Ts)
+    mine = np.asarray(F.C) @ np.linalg.solve(z[:, None, None] * np.eye(2) - F.A, np.broadcast_to(F.B, (5, 2))[..., None])
+    assert np.allclose(mine[:, 0] + F.D, np.polyval(num, z) / np.polyval(den, z), rtol=1e-12)
+    assert np.allclose(np.polyval(num, z) / np.polyval(den, z), ref(z), rtol=1e-10)
+    # each state is a stage's output: at rest all of them sit at y
+    x = np.linalg.solve(np.eye(2) - F.A, F.B * 0.7)
+    assert np.allclose(x, 0.7)
+
+
+@pytest.mark.parametrize("form,Kd,b,c", [("zoh", -0.004, 1.0, 1.0), ("zoh", 0.01, 0.8, 0.0), ("tustin", 0.0, 1.0, 1.0)])
+def test_filtered_pid_is_the_pid_on_the_filtered_measurement(form, Kd, b, c):
+    """The realisation against a sample loop written out by hand: y_f from the filter's own recursion, the PID on
+    (r, y_f) with back-calculation, a saturating plant run; num/den is C(z) F(z); the batch is the same controller."""
+    from scipy.signal import lfilter
+    from synth.families.pid import (_design, measurement_filter_tf, pid_batch, with_measurement_filter,
+                                    measurement_filter)
+    Ts, T, Tf, Kp, Ki, Ka = 0.01, 0.02, 0.03, 2.0, 12.0, 4.0
+    ss0, aw0 = pid_realization(1.0, Kp, Ki, Kd, Ka, Ts, T, form, b, c)
+    ss, aw = with_measurement_filter(ss0, aw0, measurement_filter(form, Ts, Tf))
+    a, h = math.exp(-Ts / 0.2), 2.0 * (1 - math.exp(-Ts / 0.2))  # plant 2/(0.2 s + 1), zoh
+    plant = DiscreteSS(np.array([[a]]), np.array([h]), np.array([1.0]), 0.0)
+    t = np.arange(300) * Ts
+    r = np.where(t >= 0.1, 1.5, 0.0)
+    noise = np.random.default_rng(1).normal(0, 0.01, t.size)
+    tr = simulate(plant, ss, t, r, u_limits=(-2.0, 2.0), noise=noise, anti_windup=aw)
+    assert np.any(tr.u == 2.0)  # the anti-windup acts
+    # by hand: the PID of (6-1)/(5-1) on y_f, one sample at a time
+    fnum, fden = measurement_filter_tf(form, Ts, Tf)
+    ym = tr.y + noise
+    yf = lfilter(np.concatenate([np.zeros(len(fden) - len(fnum)), fnum]), fden, ym)  # descending powers of z
+    ad, g = (math.exp(-Ts / T), 1 / T) if form == "zoh" else (-1.0, 2 / Ts)
+    xi = xd = 0.0
+    u_hand = np.zeros(t.size)
+    for k in range(t.size):
+        u_cmd = Kp * (b * r[k] - yf[k]) + Ki * xi + Kd * g * (c * r[k] - yf[k]) + Kd * g * (ad - 1) * xd
+        u_hand[k] = min(max(u_cmd, -2.0), 2.0)
+        xi += Ts * (r[k] - yf[k]) + Ts * Ka * (u_hand[k] - u_cmd)
+        xd = ad * xd + (c * r[k] - yf[k])
+    assert np.allclose(tr.u, u_hand, atol=1e-9)
+    # the certificate's C(z): the filtered feedback path; the engine's batch: the same controller and response
+    class _P:
+        Ts = 0.01
+    d = _design(_P, 1.0, Kp, Ki, Kd, Ka, form, T, {}, "t", b, c, Tf)
+    z = np.exp(2j * np.pi * np.array([0.05, 2.0, 30.0]) * Ts)
+    k = d.controller
+    X = np.linalg.solve(z[:, None, None] * np.eye(k.n) - k.A, np.broadcast_to(k.B[:, 1], (3, k.n))[..., None])
+    fb = -(X[..., 0] @ k.C + k.D[1])  # u = -C_fb(z) y_m
+    assert np.allclose(np.polyval(d.num, z) / np.polyval(d.den, z), fb, rtol=1e-10)
+    bt = pid_batch([Kp], [Ki], [Kd], [T], [Ka], Ts, form, [b], [c], [Tf])
+    assert np.allclose(bt.feedback.at(np.zeros(3, int), z), fb, rtol=1e-10)
+    if Kd != 0.0:  # the batch keeps the derivative state (the single design drops it when Kd = 0)
+        assert np.allclose(bt.A[0], d.controller.A) and np.allclose(bt.C[0], d.controller.C)
+        assert np.allclose(bt.Br[0], d.controller.B[:, 0]) and np.allclose(bt.By[0], d.controller.B[:, 1])
+        assert np.allclose(bt.Baw[0], d.anti_windup) and np.allclose([bt.Dr[0], bt.Dy[0]], d.controller.D)
+    # clamped, the controller's dynamics are the integrator's factor, the derivative pole and the filter's
+    ev = np.sort_complex(np.linalg.eigvals(d.controller.A - np.outer(d.anti_windup, d.controller.C)))
+    pf = math.exp(-Ts / Tf) if form == "zoh" else (2 * Tf - Ts) / (2 * Tf + Ts)
+    want = np.sort_complex(np.array([1 - Ts * Ka * Ki] + ([ad] if Kd else []) + [pf, pf], complex))
+    assert np.allclose(ev, want, atol=1e-7)
+    assert d.parameters["T_f"] == Tf and "T_f" in d.parameters["measurement_filter"]
+
+
+def test_searched_filter_box_and_unfiltered_box_unchanged():
+    from synth.families.pid import measurement_filter_box, pid_space
+    from synth.spec.load import load_problem
+    pr = load_problem(FILTERED)
+    plain = pr.controller.model_copy(update={"measurement_filter": False})
+    searched = pr.controller.model_copy(update={"measurement_filter": True})
+    n0, lo0, hi0, *_ = pid_space(pr, plain)
+    n1, lo1, hi1, *_ = pid_space(pr, searched)
+    n2, lo2, hi2, *_ = pid_space(pr, pr.controller)
+    assert n1[:7] == n0 and n1[7] == "log10 T_f/s" and len(n0) == 7
+    assert np.array_equal(lo1[:7], lo0) and np.array_equal(hi1[:7], hi0)
+    # [Ts, max(tau, 10 Ts)]: the lag's 0.2 s time constant
+    assert measurement_filter_box(pr) == pytest.approx((0.01, 0.2), rel=1e-9)
+    assert (10 ** lo1[7], 10 ** hi1[7]) == pytest.approx((0.01, 0.2), rel=1e-9)
+    assert 10 ** lo2[7] == 10 ** hi2[7] == pytest.approx(0.02)
+
+
+def test_filtered_pid_compiles_verifies_and_attenuates_noise(tmp_path):
+    """The filtered spec compiles and its certificate verifies; on the noisy scenario the filter lowers the noise
+    in the voltage against the same gains without it (measured: rms of u_noisy - u_clean)."""
+    from dataclasses import replace
+    import synth
+    from synth.certificate import design_from_certificate
+    from synth.families.pid import _design
+    from synth.spec.load import load_problem
+    from synth.verify.verifier import simulate_scenario
+    res = synth.compile(synth.load_spec(FILTERED), out_dir=tmp_path / "build", controllers_dir=tmp_path)
+    assert res.verdict == "pass", res.messages
+    c = res.certificate_dict["controller"]
+    assert c["T_f"] == 0.02 and len(c["state_space"]["A"]) in (3, 4)
+    assert synth.verify_certificate(tmp_path / "filtered-pid.json", FILTERED).ok
+    pr = load_problem(FILTERED)
+    d = design_from_certificate(res.certificate_dict, pr)
+    p = d.parameters
+    bare = _design(pr, p["Kc"], p["Kp"], p["Ki"], p["Kd"], p["Ka"], p["form"], p["T"], {}, "t", p["b"], p["c"])
+    noisy = pr.scenarios[0]
+    clean = replace(noisy, noise=np.zeros_like(noisy.noise))
+    rms = {}
+    for name, des in (("filtered", d), ("unfiltered", bare)):
+        du = simulate_scenario(pr, des, noisy).u - simulate_scenario(pr, des, clean).u
+        rms[name] = float(np.sqrt(np.mean(du ** 2)))
+    print(f"noise in u, rms: filtered {rms['filtered']:.4g} V, unfiltered {rms['unfiltered']:.4g} V")
+    assert rms["filtered"] < 0.5 * rms["unfiltered"], rms

@@ -683,59 +683,33 @@ def test_time_constant_members_are_checked_against_the_definition(tmp_path):
 # ------------------------------------------------------------------------------------------------
 # a PID with a measurement filter (no committed spec has one: compile one)
 # ------------------------------------------------------------------------------------------------
-FILTERED_PLANT = """\
-name: lag-0.2s
-description: first-order lag 2/(0.2 s + 1) mm/V
-quantity: position
-input_unit: V
-output_unit: mm
-sample_time: 0.01
-discretization: zoh
-identified_band_hz: [0.01, 20]
-published:
-  ct_tf: {num: [2], den: [0.2, 1], source: test}
-use: ct_tf
-use_reason: a test model written for the test suite
-provenance: written for the test of a filtered PID
-"""
-FILTERED_SPEC = """\
-plant: lag-0.2s.yaml
-controller: {family: pid, setpoint_weights: {c: 0}, measurement_filter: {time_constant: 20 ms},
-             engine: {population: 10, generations: 4, local_evaluations: 30}}
-actuator: {min: -5 V, max: 5 V}
-requirements: {overshoot_max: 10 %, settling_time_max: 1 s, zero_steady_state_error: true, phase_margin_min: 45 deg}
-scenarios:
-  - {name: step, duration: 1.5 s, reference: [{at: 0.1 s, value: 1 mm}]}
-"""
+FILTERED_SPEC = ROOT / "tests" / "data" / "filtered-pid.yaml"   # T_f fixed at 20 ms, on tests/data/plants/lag-0.2s
 
 
 @pytest.fixture(scope="module")
-def filtered_cert(tmp_path_factory):
-    """``synth compile`` of a filtered PID on a first-order lag (subprocess), with its spec and plant."""
+def filtered_cert(tmp_path_factory) -> Path:
+    """``synth compile tests/data/filtered-pid.yaml`` into a temporary directory (subprocess)."""
     import subprocess
     import sys
     base = tmp_path_factory.mktemp("filtered")
-    (base / "lag-0.2s.yaml").write_text(FILTERED_PLANT, encoding="utf-8")
-    spec = base / "filtered-pid.yaml"
-    spec.write_text(FILTERED_SPEC, encoding="utf-8")
     exe = Path(sys.executable).parent / "synth"
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
-    p = subprocess.run(cmd + ["compile", spec.name, "--out", "out", "--controllers", "ctl", "--no-report"],
-                       cwd=base, capture_output=True, text=True, timeout=900, check=False)
+    p = subprocess.run(cmd + ["compile", str(FILTERED_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
+                              "--controllers", str(base / "ctl"), "--no-report"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
     path = base / "ctl" / "filtered-pid.json"
     assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
-    return path, spec
+    return path
 
 
 @pytest.mark.parametrize("edit", ["T_f scaled", "T_f removed"])
 def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
     """The checker rebuilds the filtered PID from the parameters; T_f moved (or dropped) is caught."""
-    path, spec = filtered_cert
-    cert = json.loads(path.read_text(encoding="utf-8"))
+    cert = json.loads(filtered_cert.read_text(encoding="utf-8"))
     assert cert["controller"]["T_f"] == 0.02
-    kw = {"root": spec.parent, "plant_dir": spec.parent, "spec_path": spec}
+    kw = {"plant_dir": FILTERED_SPEC.parent / "plants", "spec_path": FILTERED_SPEC}
     if edit == "T_f scaled":
-        check_certificate(path, **kw)  # the certificate as written passes
+        check_certificate(filtered_cert, **kw)  # the certificate as written passes
         cert["controller"]["T_f"] = 0.022
     else:
         del cert["controller"]["T_f"]
