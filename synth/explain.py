@@ -108,6 +108,11 @@ def explain(path: str | Path) -> dict:
          "source": _where(data, spath, ("requirements", "settling_time_max"))
          if problem.requirements.settling_time_max is not None else f"{spath} (every step)"},
     ]
+    if getattr(cfg, "measurement_filter", False) is not False:  # a PID's filter on y_m: part of every loop checked
+        disc = "ZOH equivalent" if cfg.form == "zoh" else "bilinear map of each stage"
+        checks.append({"check": "measurement filter", "definition": f"y_f = F y_m, F(s) = 1/(T_f s + 1)^2 ({disc}); "
+                       "the PID acts on r and y_f, so every simulation, margin and crossover is of the loop C F G",
+                       "source": _where(data, spath, ("controller", "measurement_filter"))})
     for i, u in enumerate(spec.uncertainty):
         checks.append({"check": f"uncertainty set {u.label}", "definition": f"{u.samples} members ({u.perturb}), "
                        f"verified by the same definitions; one-sided Clopper-Pearson bound at {u.confidence:g} %"

@@ -177,3 +177,12 @@ def test_filtered_pid_compiles_verifies_and_attenuates_noise(tmp_path):
         rms[name] = float(np.sqrt(np.mean(du ** 2)))
     print(f"noise in u, rms: filtered {rms['filtered']:.4g} V, unfiltered {rms['unfiltered']:.4g} V")
     assert rms["filtered"] < 0.5 * rms["unfiltered"], rms
+
+
+def test_explain_shows_the_measurement_filter():
+    from synth.explain import explain
+    x = explain(FILTERED)
+    v, = [v for v in x["variables"] if "T_f" in v["name"]]
+    assert v["fixed"] and v["value"] == pytest.approx(0.02)
+    chk, = [c for c in x["checks"] if c["check"] == "measurement filter"]
+    assert "1/(T_f s + 1)^2" in chk["definition"] and chk["source"].endswith("filtered-pid.yaml:7")
