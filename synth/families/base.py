@@ -19,7 +19,8 @@ from ..quantities import Seconds
 from ..sim.closedloop import DiscreteSS
 from ..strict import StrictModel
 
-__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report"]
+__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report",
+           "noise_figures"]
 
 SAT_FACTOR_MAX = 0.98  # largest saturated-mode factor the engine searches with anti_windup: auto
 
@@ -153,3 +154,44 @@ def engine_report(res, settings, names, lower, upper, x, merit, problem, **extra
             "runners_up": [{"merit": m, "x": p.tolist()} for m, p in res.archive_best[1:4]],
             **({"screen_repeated": "no candidate was feasible on the cut runs: the global phase ran again on whole "
                                    "runs"} if res.screen_repeated else {})}
+
+
+def noise_figures(Ae, Be, Ce, De, Ts: float, num, den) -> dict:
+    """How an observer-based controller filters measurement noise (the LQR's and MPC's ``observer_noise``).
+
+    Parameters
+    ----------
+    Ae, Be, Ce, De : array_like
+        The observer's estimate of the output from the measurement with the voltage held:
+        xe' = Ae xe + Be y_m, y_hat = Ce xe + De y_m (Ae's eigenvalues are the observer's poles).
+    Ts : float
+        Sample time, s.
+    num, den : array_like
+        The feedback path C_fb(z) (u = -C_fb(z) y_m), V per output unit, descending powers of z.
+
+    Returns
+    -------
+    dict
+        ``observer_poles_hz``: each pole's natural frequency |ln p| / (2 pi Ts), Hz (the frequency of
+        the continuous pole it samples); ``bandwidth_hz``: the fastest, and ``fastest_time_constant_s``
+        = 1 / (2 pi bandwidth_hz), s; ``estimate_gain_dc`` and ``estimate_gain_nyquist``: |y_hat / y_m|
+        at z = 1 and z = -1 (dimensionless: how much of a slow offset, and of sample-to-sample noise,
+        the estimate follows); ``feedback_gain_nyquist_V_per_unit``: |C_fb(-1)|, V per output unit
+        (what sample-to-sample measurement noise puts on the voltage).
+    """
+    Ae = np.atleast_2d(np.asarray(Ae, float))
+    n = Ae.shape[0]
+    Be, Ce = np.asarray(Be, float).reshape(n), np.asarray(Ce, float).reshape(n)
+    poles = np.linalg.eigvals(Ae)
+    with np.errstate(divide="ignore"):
+        hz = [float(abs(np.log(complex(p))) / (2 * np.pi * Ts)) if abs(p) > 0 else float("inf") for p in poles]
+
+    def est(z):
+        return abs(complex(Ce @ np.linalg.solve(z * np.eye(n) - Ae, Be.astype(complex)) + float(De)))
+
+    fast = max(hz)
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    return {"observer_poles_hz": hz, "bandwidth_hz": fast,
+            "fastest_time_constant_s": 1.0 / (2 * np.pi * fast) if fast > 0 else float("inf"),
+            "estimate_gain_dc": est(1.0), "estimate_gain_nyquist": est(-1.0),
+            "feedback_gain_nyquist_V_per_unit": float(abs(np.polyval(num, -1.0) / np.polyval(den, -1.0)))}

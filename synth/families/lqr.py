@@ -37,10 +37,10 @@ from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
 from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
-from .base import SAT_FACTOR_MAX, Design, EngineOptions, Tightening, engine_report, run_engine
+from .base import SAT_FACTOR_MAX, Design, EngineOptions, Tightening, engine_report, noise_figures, run_engine
 
 __all__ = ["LQRConfig", "LQRWeights", "lqr_design", "lqr_gains", "lqr_controller", "lqr_space", "lqr_batch",
-           "saturated_mode", "synthesize", "synthesize_engine", "reference_design"]
+           "saturated_mode", "observer_noise", "synthesize", "synthesize_engine", "reference_design"]
 
 
 class LQRWeights(StrictModel):
@@ -228,8 +228,38 @@ def lqr_design(problem: DesignProblem, q: float, qi: float, cfg: LQRConfig, meth
               "observer_poles": [[float(p.real), float(p.imag)] for p in obs_poles],
               "controller_poles": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(Ai - Bi @ K)],
               "Ka": Ka, "plant_basis": "controllable canonical form of the discrete transfer function",
-              "state_order": "x_hat (n), z(k-1), r(k-1)", **saturated_mode(Ac, aw, Cc)}
+              "state_order": "x_hat (n), z(k-1), r(k-1)", **saturated_mode(Ac, aw, Cc),
+              "observer_noise": observer_noise(A, C, L, problem.Ts, num, den)}
     return Design("lqr", params, ss, aw, num, den, {}, method)
+
+
+def observer_noise(A, C, L, Ts: float, num, den) -> dict:
+    """How the LQR's observer filters measurement noise: its bandwidth and the noise gains it implies.
+
+    The prediction-form observer x_hat' = (A - L C) x_hat + B u + L y_m estimates y_hat = C x_hat;
+    with u held, y_m -> y_hat is C (zI - A + L C)^-1 L, whose poles are the observer's. The faster
+    those poles, the more of the measurement noise the estimate, and so the voltage, follows.
+
+    Parameters
+    ----------
+    A, C : ndarray
+        The plant in the controller's basis (n x n, 1 x n; output unit per state).
+    L : ndarray
+        Observer gain (n x 1), state per output unit.
+    Ts : float
+        Sample time, s.
+    num, den : array_like
+        The feedback path C_fb(z), u = -C_fb(z) y_m, V per output unit.
+
+    Returns
+    -------
+    dict
+        :func:`synth.families.base.noise_figures`: ``observer_poles_hz`` (Hz), ``bandwidth_hz`` (the
+        fastest pole, Hz), ``fastest_time_constant_s`` (s), ``estimate_gain_dc``, ``estimate_gain_nyquist``
+        (|y_hat / y_m|, dimensionless), ``feedback_gain_nyquist_V_per_unit`` (|C_fb(-1)|, V per output unit).
+    """
+    A, C, L = np.asarray(A, float), np.asarray(C, float).reshape(1, -1), np.asarray(L, float).reshape(-1, 1)
+    return noise_figures(A - L @ C, L[:, 0], C[0], 0.0, Ts, num, den)
 
 
 def saturated_mode(Ac, aw, Cc) -> dict:

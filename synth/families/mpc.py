@@ -64,7 +64,7 @@ from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
 from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
-from .base import Design, EngineOptions, Tightening, engine_report, run_engine
+from .base import Design, EngineOptions, Tightening, engine_report, noise_figures, run_engine
 
 __all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
            "OSQP_RHO_DEFAULT", "OSQP_RHO_GRID", "choose_osqp_rho", "embedded_law_problems", "qp_error_bound"]
@@ -639,8 +639,40 @@ def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: fl
               "observer": f"steady-state Kalman filter on [x; d], current form, {dist} disturbance",
               "disturbance_noise": wd, "measurement_noise": cfg.measurement_noise,
               "terminal_cost": "DARE", "solve_time_budget_ms": cfg.solve_time_budget_ms, "law": ctrl.law()}
-    return Design("mpc", params, lin, np.zeros(lin.n), -np.asarray(tf_y.num[0][0], float),
-                  np.asarray(tf_y.den[0][0], float), {}, "search", runner=ctrl)
+    num, den = -np.asarray(tf_y.num[0][0], float), np.asarray(tf_y.den[0][0], float)
+    params["observer_noise"] = observer_noise(ctrl.Aa, ctrl.Ca0, ctrl.Mk0, problem.Ts, num, den)
+    return Design("mpc", params, lin, np.zeros(lin.n), num, den, {}, "search", runner=ctrl)
+
+
+def observer_noise(Aa, Ca, M, Ts: float, num, den) -> dict:
+    """How the MPC's offset-free observer filters measurement noise: its bandwidth and the noise gains it implies.
+
+    The current-form Kalman filter on [x; d] corrects xf = xa + M (y_m - Ca xa) and predicts
+    xa' = Aa xf + Ba u; with u held, y_m -> y_hat = Ca xf is Ca F (zI - Aa F)^-1 Aa M + Ca M with
+    F = I - M Ca, whose poles (those of Aa F) are the observer's. Its disturbance estimate makes the
+    DC gain 1 (a constant offset is taken up as d); ``disturbance_noise`` sets how fast.
+
+    Parameters
+    ----------
+    Aa, Ca : ndarray
+        The augmented model [x; d] (n+1 x n+1, n+1; output unit per state).
+    M : ndarray
+        Current-form Kalman gain (n+1), state per output unit.
+    Ts : float
+        Sample time, s.
+    num, den : array_like
+        The unconstrained law's feedback path C_fb(z), u = -C_fb(z) y_m, V per output unit.
+
+    Returns
+    -------
+    dict
+        :func:`synth.families.base.noise_figures`: ``observer_poles_hz`` (Hz), ``bandwidth_hz`` (the
+        fastest pole, Hz), ``fastest_time_constant_s`` (s), ``estimate_gain_dc``, ``estimate_gain_nyquist``
+        (|y_hat / y_m|, dimensionless), ``feedback_gain_nyquist_V_per_unit`` (|C_fb(-1)|, V per output unit).
+    """
+    Aa, Ca, M = np.asarray(Aa, float), np.asarray(Ca, float).reshape(-1), np.asarray(M, float).reshape(-1)
+    F = np.eye(Aa.shape[0]) - np.outer(M, Ca)
+    return noise_figures(Aa @ F, Aa @ M, Ca @ F, float(Ca @ M), Ts, num, den)
 
 
 def certified_osqp_rho(entry: dict) -> tuple[float, dict | None]:

@@ -63,3 +63,28 @@ def test_saturated_mode_integrator_factor(ct_problem):
     d = lqr_design(ct_problem, 0.001, 0.001, cfg, factor=10.0, Ka=0.5 / Ki)
     ev = [complex(*e) for e in d.parameters["saturated_mode_eigenvalues"]]
     assert min(abs(e - 0.5) for e in ev) < 1e-9 and d.parameters["saturated_mode_sound"]
+
+
+def test_observer_noise_figures_against_python_control(ct_problem):
+    """The certificate's observer bandwidth and noise gains, recomputed with python-control from the design."""
+    import control as ct
+    cfg = LQRConfig(family="lqr", weights=LQRWeights(structure="identity", q=0.001, q_i=0.001))
+    d = lqr_design(ct_problem, 0.001, 0.001, cfg, factor=10.0, Ka=0.0)
+    fig = d.parameters["observer_noise"]
+    Ts = ct_problem.Ts
+    G = ct_problem.plant_ss()
+    A, C = G.A, G.C.reshape(1, -1)
+    L = np.array(d.parameters["L"]).reshape(-1, 1)
+    est = ct.ss(A - L @ C, L, C, 0.0, Ts)                 # y_m -> y_hat, voltage held
+    wn, _, _ = ct.damp(est, doprint=False)                # rad/s, from the poles' logarithms
+    assert sorted(fig["observer_poles_hz"]) == pytest.approx(sorted(wn / (2 * np.pi)), rel=1e-9)
+    assert fig["bandwidth_hz"] == pytest.approx(max(wn) / (2 * np.pi), rel=1e-9)
+    assert fig["fastest_time_constant_s"] == pytest.approx(1 / max(wn), rel=1e-9)
+    assert fig["estimate_gain_dc"] == pytest.approx(abs(ct.dcgain(est)), rel=1e-9)
+    assert fig["estimate_gain_nyquist"] == pytest.approx(abs(est(-1.0)), rel=1e-9)
+    ss = d.controller                                      # the feedback path from the realisation, not num/den
+    fb = ct.ss(ss.A, ss.B[:, 1:2], ss.C.reshape(1, -1), ss.D[1], Ts)
+    assert fig["feedback_gain_nyquist_V_per_unit"] == pytest.approx(abs(fb(-1.0)), rel=1e-7)
+    # the observer is 10 times faster than the loop: its poles are the controller's slowest divided by 10
+    assert fig["bandwidth_hz"] > 10 * min(abs(np.log(complex(*p))) for p in d.parameters["controller_poles"]) \
+        / (2 * np.pi * Ts) * 0.999

@@ -275,3 +275,23 @@ def test_linear_equivalent_in_closed_form_equals_the_batch_and_the_law(problem):
     u = c.step(0.01, 0.002)
     xi = np.zeros(lin.n)
     assert u == pytest.approx(float(lin.C @ xi + lin.D[0] * 0.01 + lin.D[1] * 0.002), abs=1e-12)
+
+
+def test_observer_noise_figures_against_python_control(problem):
+    """The MPC observer's bandwidth and noise gains, recomputed with python-control from the certified law."""
+    import control as ct
+    d = _design(problem, 25)
+    fig = d.parameters["observer_noise"]
+    obs = d.parameters["law"]["observer"]
+    Aa, Ca = np.array(obs["A"]), np.array(obs["C"])
+    M = np.array(obs["M"])  # current form: xf = xa + M (y_m - Ca xa)
+    F = np.eye(Aa.shape[0]) - np.outer(M, Ca)
+    est = ct.ss(Aa @ F, (Aa @ M).reshape(-1, 1), (Ca @ F).reshape(1, -1), float(Ca @ M), problem.Ts)
+    wn, _, _ = ct.damp(est, doprint=False)
+    assert sorted(fig["observer_poles_hz"]) == pytest.approx(sorted(wn / (2 * np.pi)), rel=1e-9)
+    assert fig["bandwidth_hz"] == pytest.approx(max(wn) / (2 * np.pi), rel=1e-9)
+    assert fig["estimate_gain_dc"] == pytest.approx(1.0, rel=1e-9)  # offset-free: the disturbance takes the offset
+    assert fig["estimate_gain_nyquist"] == pytest.approx(abs(est(-1.0)), rel=1e-9)
+    lin = d.controller
+    fb = ct.ss(lin.A, lin.B[:, 1:2], lin.C.reshape(1, -1), lin.D[1], problem.Ts)
+    assert fig["feedback_gain_nyquist_V_per_unit"] == pytest.approx(abs(fb(-1.0)), rel=1e-7)
