@@ -335,7 +335,9 @@ def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method, b=1.0, c=1
     if Tf is not None:  # the loop, and so every margin, is C F G: num/den is the filtered feedback path
         ss, aw = with_measurement_filter(ss, aw, measurement_filter(cfg_form, Ts, Tf))
         fnum, fden = measurement_filter_tf(cfg_form, Ts, Tf)
+        c_nyq = float(abs(np.polyval(num, -1.0) / np.polyval(den, -1.0)))
         num, den = np.polymul(num, fnum), np.polymul(den, fden)
+        f_nyq = float(abs(np.polyval(fnum, -1.0) / np.polyval(fden, -1.0)))
     params = {"form": cfg_form, "Kc": float(Kc), "Kp": float(Kp), "Ki": float(Ki), "Kd": float(Kd),
               "T": float(T), "Ka": float(Ka), "b": float(b), "c": float(c),
               "setpoint_weights": "u = Kc (Kp (b r - y) + Ki I(r - y) + Kd D(c r - y)); num/den: the feedback path",
@@ -351,7 +353,12 @@ def _design(problem, Kc, Kp, Ki, Kd, Ka, cfg_form, T, solver, method, b=1.0, c=1
                                   "reference is not filtered: it carries no sensor noise, and filtering it would "
                                   "only delay the setpoint response); num/den: C(z) F(z)",
             "state_order": ("integrator, " + ("derivative filter, " if ss.n == 4 else "")
-                            + "measurement filter stage 1, measurement filter output y_f")})
+                            + "measurement filter stage 1, measurement filter output y_f"),
+            # what sample-to-sample noise on y_m puts on u, with and without the filter (V per output unit)
+            "measurement_filter_noise": {"filter_gain_nyquist": f_nyq, "feedback_gain_nyquist_V_per_unit": c_nyq * f_nyq,
+                                         "unfiltered_feedback_gain_nyquist_V_per_unit": c_nyq,
+                                         # -3 dB of 1/(T_f s + 1)^2: (w T_f)^2 = sqrt(2) - 1
+                                         "filter_bandwidth_hz": math.sqrt(math.sqrt(2) - 1) / (2 * math.pi * Tf)}})
     return Design("pid", params, ss, aw, num, den, solver, method)
 
 

@@ -2386,6 +2386,10 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
     LD = np.longdouble
     Cfb = LD(Kc) * (LD(Kp) + LD(Ki) * I + LD(Kd) * D)
     if Tf is not None:
+        with np.errstate(all="ignore"):
+            I1, D1, _, _ = _pid_parts(form, Ts, T if T > 0 else 1.0, np.array([-1.0 + 0j], dtype=np.clongdouble))
+        c_nyq = LD(Kc) * (LD(Kp) + LD(Ki) * I1 + (LD(Kd) * D1 if Kd != 0.0 else 0))  # (5-1)'s D is infinite at -1
+        pf_.check_filter_noise(cx, where, c, form, Ts, Tf, complex(c_nyq[0]))
         Cfb = Cfb * pf_.filter_response(form, Ts, Tf, z)
     Cr = LD(Kc) * (LD(Kp) * LD(b) + LD(Ki) * I + LD(Kd) * LD(cw) * D)
     Sfb = -_ld_ss_response(ctrl.A, ctrl.By, ctrl.C, ctrl.Dy, z)

@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 __all__ = ["filter_response", "filter_feedthrough", "filter_pole", "check_filter_spec", "mode_weight",
-           "check_filter_poles"]
+           "check_filter_poles", "check_filter_noise"]
 
 LD = np.longdouble
 
@@ -30,9 +30,8 @@ LD = np.longdouble
 def filter_response(form: str, Ts: float, Tf: float, z) -> np.ndarray:
     """F(z) of the measurement filter (dimensionless), extended precision, from the definitions above."""
     z = np.asarray(z)
-    if form == "tustin":
-        s = (LD(2) / LD(Ts)) * (z - 1) / (z + 1)
-        return 1 / (LD(Tf) * s + 1) ** 2
+    if form == "tustin":  # 1/(T_f s + 1)^2 at s = (2/Ts)(z-1)/(z+1), times (z+1)^2/(z+1)^2: finite at z = -1
+        return (z + 1) ** 2 / (LD(Tf) * (LD(2) / LD(Ts)) * (z - 1) + (z + 1)) ** 2
     a = np.exp(-LD(Ts) / LD(Tf))
     h = LD(Ts) / LD(Tf)
     return 1 - (z - 1) / (z - a) - h * a * (z - 1) / (z - a) ** 2
@@ -113,3 +112,18 @@ def check_filter_poles(cx, where: str, ev, want: list, form: str, Ts: float, Tf:
         if dd > 1e-9:
             cx.fail(where, "eigenvalues of A - anti_windup C (clamped controller) vs {1 - Ts Ka Kc Ki, filter pole}",
                     [complex(v) for v in rest], want, "tol 1e-9")
+
+
+def check_filter_noise(cx, where: str, c: dict, form: str, Ts: float, Tf: float, C_pid_nyquist: complex) -> None:
+    """``measurement_filter_noise`` of the entry: |F(-1)|, |C(-1)| and |C F(-1)| (V per output unit), and the
+    filter's -3 dB frequency 1/(2 pi T_f) sqrt(sqrt(2) - 1), Hz, recomputed (1e-9 relative)."""
+    rec = c.get("measurement_filter_noise")
+    if not isinstance(rec, dict):
+        cx.problem(where, "a filtered PID without measurement_filter_noise")
+        return
+    fn = abs(complex(filter_response(form, Ts, Tf, np.array([-1.0 + 0j], dtype=np.clongdouble))[0]))
+    cn = abs(complex(C_pid_nyquist))
+    for k, v in (("filter_gain_nyquist", fn), ("unfiltered_feedback_gain_nyquist_V_per_unit", cn),
+                 ("feedback_gain_nyquist_V_per_unit", cn * fn),
+                 ("filter_bandwidth_hz", math.sqrt(math.sqrt(2) - 1) / (2 * math.pi * Tf))):
+        cx.close(where, f"measurement_filter_noise.{k}", v, rec.get(k), rtol=1e-9, atol=1e-12)
