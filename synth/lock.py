@@ -237,7 +237,7 @@ def _num(x) -> str:
 
 _SUMMARY = (("settling_time_s_worst", "settling", "s"), ("overshoot_pct_worst", "overshoot", "%"),
             ("rise_time_s_worst", "rise", "s"), ("phase_margin_deg_worst", "PM", "deg"))
-_PARAMS = ("Kc", "Kp", "Ki", "Kd", "T", "Ka", "b", "c", "q", "q_i", "observer_factor", "horizon", "rho", "sigma",
+_PARAMS = ("Kc", "Kp", "Ki", "Kd", "T", "T_f", "Ka", "b", "c", "q", "q_i", "observer_factor", "horizon", "rho", "sigma",
            "disturbance_noise")
 
 
