@@ -193,7 +193,10 @@ def loop_margins(num, den, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e
         if np.real(Lp) < 0:
             pxs.append(PhaseCrossover(float(fp), float(-20 * np.log10(abs(Lp)))))
     Ln = loop_response(num, den, nyq, Ts)
-    if np.isfinite(Ln) and np.real(Ln) < 0 and abs(np.imag(Ln)) < 1e-9 * max(1.0, abs(Ln)):
+    # a zero of L at z = -1 (num(-1) at rounding level: a bilinear filter's) maps Nyquist onto the origin, not onto
+    # the negative real axis: no phase crossover there (its "margin" would be the rounding's sign and 700 dB)
+    zero_at_nyquist = abs(np.polyval(num, -1.0)) <= 1e-12 * float(np.sum(np.abs(num)))
+    if np.isfinite(Ln) and np.real(Ln) < 0 and abs(np.imag(Ln)) < 1e-9 * max(1.0, abs(Ln)) and not zero_at_nyquist:
         if not pxs or abs(pxs[-1].hz - nyq) > 1e-9:
             pxs.append(PhaseCrossover(float(nyq), float(-20 * np.log10(abs(Ln)))))
 

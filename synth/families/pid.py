@@ -624,7 +624,9 @@ def pid_batch(Kp, Ki, Kd, T, Ka, Ts, form="zoh", b=1.0, c=1.0, Tf=None):
     c = np.broadcast_to(np.asarray(c, float), Kp.shape)
     B = Kp.size
     if form == "tustin":
-        a = np.full(B, -1.0)
+        # (5-1)'s derivative pole is z = -1; a row without a D term keeps the (then unobservable) state at z = 0
+        # instead, as the design drops it: at -1 it would be a closed-loop pole on the unit circle
+        a = np.where(Kd == 0.0, 0.0, -1.0)
         g = np.full(B, 2.0 / Ts)
     else:
         a = np.exp(-Ts / T)

@@ -186,3 +186,30 @@ def test_explain_shows_the_measurement_filter():
     assert v["fixed"] and v["value"] == pytest.approx(0.02)
     chk, = [c for c in x["checks"] if c["check"] == "measurement filter"]
     assert "1/(T_f s + 1)^2" in chk["definition"] and chk["source"].endswith("filtered-pid.yaml:7")
+
+
+@pytest.mark.parametrize("Tf", [None, 0.03])
+def test_tustin_pi_batch_keeps_no_mode_on_the_unit_circle(Tf):
+    """A (5-1) PID without a D term: the batch's unused derivative state sits at z = 0, not at (5-1)'s pole z = -1
+    (a closed-loop pole on the unit circle that made every such candidate unstable to the engine)."""
+    from synth.families.pid import pid_batch
+    b = pid_batch([1.0, 1.0], [5.0, 5.0], [0.0, 1e-4], [0.01, 0.01], [1.0, 1.0], 0.01, "tustin",
+                  Tf=None if Tf is None else [Tf, Tf])
+    ev0, ev1 = (np.linalg.eigvals(b.A[i]) for i in (0, 1))
+    assert np.min(np.abs(ev0 + 1.0)) > 0.5 and np.min(np.abs(ev1 + 1.0)) < 1e-12
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_bilinear_filter_s_zero_at_nyquist_is_no_phase_crossover(sign):
+    """With a (5-1) PI and its bilinear measurement filter the loop has a double zero at z = -1: L(-1) is rounding
+    (of either sign), Nyquist maps onto the origin, and no phase crossover (a 700 dB 'margin') is reported there."""
+    from synth.analysis.margins import loop_margins
+    from synth.families.pid import measurement_filter_tf
+    Ts = 0.01
+    fnum, fden = measurement_filter_tf("tustin", Ts, 0.03)
+    num = np.polymul(np.polymul([1.2, 1.2 * (0.05 - 1)], fnum), [0.0975])   # PI (z - 0.95) 1.2 / (z - 1), plant
+    num[-1] += sign * 1e-17 - np.polyval(num, -1.0)                         # L(-1) of either sign, at rounding
+    assert np.sign(np.polyval(num, -1.0)) == sign
+    den = np.polymul(np.polymul([1.0, -1.0], fden), [1.0, -0.9512])
+    m = loop_margins(num, den, Ts)
+    assert all(p.hz < 0.5 / Ts * (1 - 1e-9) for p in m.phase_crossovers), m.phase_crossovers
