@@ -129,6 +129,11 @@ def _real_loc(data: Any, loc: tuple) -> tuple:
         elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
             out.append(part)
             node = node[part]
+        elif isinstance(node, dict) and isinstance(part, str) and part in [v for v in node.values()
+                                                                          if isinstance(v, str)]:
+            continue  # a discriminated union's tag (``controller.pid``): the value of ``family``, not a key
+        elif isinstance(node, dict) and part in ("bool", "int", "float", "str") and part not in node:
+            continue  # a union member's type tag (``measurement_filter.bool``), not a key of the document
         elif isinstance(node, (dict, list)):
             # a key that is absent (missing / extra on a sub-model): keep it as the last element
             if isinstance(node, dict) and isinstance(part, str) and not part[:1].isupper() and "[" not in part:

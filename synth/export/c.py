@@ -4,8 +4,8 @@ What is exported is what the lock certifies, nothing else: :func:`prepare` reads
 certificate ``controllers/<spec>.json``, refuses a family with no C form, a failed verdict and a
 lock that no longer holds (:func:`synth.lock.check_locked`: hashes of spec and plants, and the
 re-verification), and only then :func:`render_c` writes the law. Every linear family is realised
-in the certificate as a two-input state space (a PID too: integrator and derivative filter), so
-one generator covers them all:
+in the certificate as a two-input state space (a PID too: integrator, derivative filter and, with a
+``measurement_filter``, that filter's two stages), so one generator covers them all:
 
     u_cmd = C xc + Dr r + Dy y
     u     = min(max(u_cmd, u_min), u_max)

@@ -12,6 +12,13 @@ Both share one realisation with the integrator as a separate state, which is wha
 back-calculation anti-windup needs: the integrator input is e + Ka (u - u_cmd), Ka in
 (output unit)/V as in Table 5-1.
 
+Measurement filter (``measurement_filter: true`` or ``{time_constant: 20 ms}``; off by default):
+y_f = F(z) y_m with F(s) = 1/(T_f s + 1)^2 in the form's discretisation (:func:`measurement_filter`:
+ZOH equivalent for ``zoh``, bilinear for ``tustin``); the PID acts on r and y_f, the reference
+unfiltered. Its two states follow the PID's (:func:`with_measurement_filter`), without
+back-calculation; C(z) of the certificate is the filtered feedback path C F, so every margin is
+of the loop C F G. T_f is searched in :func:`measurement_filter_box` or fixed.
+
 Synthesis (``method: engine``, the default): the synthesis engine of
 :mod:`synth.search.engine` over the gains, the filter time, the anti-windup and the setpoint
 weights. ``method: nlp``: the gains are the variables of the CasADi NLP of
@@ -28,7 +35,7 @@ from dataclasses import replace
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from ..analysis.margins import loop_margins
 from ..analysis.loop import closed_loop_poles
@@ -113,11 +120,12 @@ class MeasurementFilter(StrictModel):
 
     time_constant: Seconds = Field(description="T_f of F(s) = 1/(T_f s + 1)^2, s; at least Ts/10")
 
-    @model_validator(mode="after")
-    def _positive(self):
-        if not (math.isfinite(self.time_constant) and 0 < self.time_constant <= 10):
+    @field_validator("time_constant")
+    @classmethod
+    def _positive(cls, v):
+        if not (math.isfinite(v) and 0 < v <= 10):
             raise ValueError("measurement_filter time_constant must be in (0, 10] s")
-        return self
+        return v
 
 
 class PIDConfig(StrictModel):
@@ -138,7 +146,9 @@ class PIDConfig(StrictModel):
     anti_windup: float | TunedKa | Literal["auto"] = "auto"
     gains: GainBounds = GainBounds()
     setpoint_weights: SetpointWeights = SetpointWeights()
-    measurement_filter: bool | MeasurementFilter = False
+    measurement_filter: bool | MeasurementFilter = Field(
+        default=False, description="F(s) = 1/(T_f s + 1)^2 on the measured output: true (T_f searched in [Ts, "
+        "max(tau, 10 Ts)]) or {time_constant} (fixed); false: none")
     method: Literal["engine", "nlp", "classical"] = "engine"
     engine: EngineOptions = EngineOptions()
     starts: int = Field(default=3, ge=1, le=10)

@@ -2337,7 +2337,8 @@ def _check_pid(cx: _Ctx, c: dict, ctrl: Controller, Ts: float, spec: SpecData) -
     B = [[Ts, -Ts], [c, -1]]: Br of the filter state = c), the integrator mode ``w Br = -w By`` (it
     integrates r - y).  Saturated mode (voltage clamped, so u - u_cmd cancels the controller's own
     output): xc' = (A - aw C) xc + ...; its eigenvalues must be ``1 - Ts Ka Kc Ki`` (the integrator,
-    = ``saturated_mode_factor``, required in [0, 1)) and the derivative filter's pole.
+    = ``saturated_mode_factor``, required in [0, 1)) and the derivative filter's pole.  A filtered PID
+    (``T_f``): the feedback path is that times F(z), rebuilt and checked by :mod:`.pid_filter`.
     """
     where = "controller pid"
     try:
