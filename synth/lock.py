@@ -201,7 +201,9 @@ def decide_lock(problem: DesignProblem, committed: dict | None, fresh: dict, fre
     if relock:
         return LockDecision("write", "asked to (--relock)", changed_numbers(committed, fresh, problem.objective),
                             fresh_objective=f_obj)
-    same = committed.get("controller") == fresh.get("controller")
+    # observer_noise is derived from the law (LQR, MPC), and locks written before it lack it: the same law either way
+    same = ({k: v for k, v in (committed.get("controller") or {}).items() if k != "observer_noise"}
+            == {k: v for k, v in (fresh.get("controller") or {}).items() if k != "observer_noise"})
     check = check_certificate(problem, committed, fresh_ver if same else None,
                               fresh_uncertainty if same else None)
     if not check.ok:
