@@ -295,6 +295,20 @@ def with_measurement_filter(ss: DiscreteSS, aw, filt: DiscreteSS) -> tuple[Discr
 
     The back-calculation vector gets zeros on the filter states: the filter measures, it does not
     wind up, so while the voltage is clamped its poles stay where they are.
+
+    Parameters
+    ----------
+    ss : DiscreteSS
+        The PID, error-driven or two-input (r, y), V per output unit.
+    aw : array_like
+        Its back-calculation vector.
+    filt : DiscreteSS
+        The filter y_m -> y_f (:func:`measurement_filter`).
+
+    Returns
+    -------
+    (DiscreteSS, ndarray)
+        The filtered two-input controller and its back-calculation vector.
     """
     from ..sim.closedloop import two_input
     B2, D2 = two_input(ss)
@@ -329,7 +343,7 @@ def measurement_filter_box(problem: DesignProblem) -> tuple[float, float]:
     return problem.Ts, max(tau, 10.0 * problem.Ts)
 
 
-def _filter_time(problem: DesignProblem, cfg) -> float | None:
+def _filter_time(cfg) -> float | None:
     """The spec's fixed T_f (s), or None (no filter, or a searched one)."""
     mf = cfg.measurement_filter
     return float(mf.time_constant) if isinstance(mf, MeasurementFilter) else None
@@ -818,7 +832,7 @@ def pid_space(problem: DesignProblem, cfg: PIDConfig):
         starts.append(np.clip(x, lo, hi))
     if cfg.measurement_filter is not False:
         # one more coordinate, last, so an unfiltered PID's box (and design) is the one it always was
-        fixed = _filter_time(problem, cfg)
+        fixed = _filter_time(cfg)
         flo, fhi = (fixed, fixed) if fixed is not None else measurement_filter_box(problem)
         lo, hi = np.append(lo, math.log10(flo)), np.append(hi, math.log10(fhi))
         names.append("log10 T_f/s")
@@ -869,8 +883,8 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
     for merit, x in [(res.merit, res.x)] + [(m, x) for m, x in res.archive_best[1:6] if m < INFEASIBLE_BASE]:
         Kp, Ki, Kd, T, Ka, b, c = (float(v[0]) for v in gains(x[None, :]))
         tf = filter_times(x)
-        if tf is not None and _filter_time(problem, cfg) is not None:
-            tf = [_filter_time(problem, cfg)]  # the spec's time exactly, not through its log10
+        if tf is not None and _filter_time(cfg) is not None:
+            tf = [_filter_time(cfg)]  # the spec's time exactly, not through its log10
         solver = engine_report(res, settings, names, lo, hi, x, merit, problem, K0=K0, tau_s=tau, Ts=Ts,
                                anti_windup=ka_mode, form=cfg.form)
         designs.append(_design(problem, 1.0, Kp, Ki, Kd, Ka, cfg.form, T, solver, "engine", b, c,
