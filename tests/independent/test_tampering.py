@@ -722,7 +722,6 @@ def filtered_cert(tmp_path_factory) -> Path:
     return path
 
 
-<<<<<<< HEAD
 def _rig_check(path: Path):
     return check_certificate(path, plant_dir=RIG_PLANTS, spec_path=RIG_SPEC)
 
@@ -876,7 +875,8 @@ def test_changed_unmodelled_dynamics_peak(tmp_path):
     msg = _fails(_write(tmp_path, PEAKS, cert), spec_path=spec)
     assert "[loop] unmodelled_dynamics value: checker" in msg and "[loop] unmodelled_dynamics_peak: checker" in msg, msg
     assert len(_failures(msg)) == 2, msg
-=======
+
+
 @pytest.mark.parametrize("edit", ["T_f scaled", "T_f removed"])
 def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
     """The checker rebuilds the filtered PID from the parameters; T_f moved (or dropped) is caught."""
@@ -893,4 +893,3 @@ def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
     want = ("T_f (spec measurement_filter.time_constant)" if edit == "T_f scaled"
             else "the spec asks for measurement_filter")
     assert want in msg, msg
->>>>>>> h-pidf
