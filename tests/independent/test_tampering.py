@@ -699,8 +699,11 @@ def rig_cert(tmp_path_factory) -> Path:
                               "--controllers", str(base / "ctl"), "--no-report"],
                        cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
     path = base / "ctl" / "rig-pid.json"
+    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return path
 
 
+# ------------------------------------------------------------------------------------------------
 # a PID with a measurement filter (no committed spec has one: compile one)
 # ------------------------------------------------------------------------------------------------
 FILTERED_SPEC = ROOT / "tests" / "data" / "filtered-pid.yaml"   # T_f fixed at 20 ms, on tests/data/plants/lag-0.2s
