@@ -703,6 +703,28 @@ def rig_cert(tmp_path_factory) -> Path:
     return path
 
 
+# ------------------------------------------------------------------------------------------------
+# a PID with a measurement filter (no committed spec has one: compile one)
+# ------------------------------------------------------------------------------------------------
+FILTERED_SPEC = ROOT / "tests" / "data" / "filtered-pid.yaml"   # T_f fixed at 20 ms, on tests/data/plants/lag-0.2s
+
+
+@pytest.fixture(scope="module")
+def filtered_cert(tmp_path_factory) -> Path:
+    """``synth compile tests/data/filtered-pid.yaml`` into a temporary directory (subprocess)."""
+    import subprocess
+    import sys
+    base = tmp_path_factory.mktemp("filtered")
+    exe = Path(sys.executable).parent / "synth"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
+    p = subprocess.run(cmd + ["compile", str(FILTERED_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
+                              "--controllers", str(base / "ctl"), "--no-report"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
+    path = base / "ctl" / "filtered-pid.json"
+    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return path
+
+
 def _rig_check(path: Path):
     return check_certificate(path, plant_dir=RIG_PLANTS, spec_path=RIG_SPEC)
 
@@ -856,3 +878,21 @@ def test_changed_unmodelled_dynamics_peak(tmp_path):
     msg = _fails(_write(tmp_path, PEAKS, cert), spec_path=spec)
     assert "[loop] unmodelled_dynamics value: checker" in msg and "[loop] unmodelled_dynamics_peak: checker" in msg, msg
     assert len(_failures(msg)) == 2, msg
+
+
+@pytest.mark.parametrize("edit", ["T_f scaled", "T_f removed"])
+def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
+    """The checker rebuilds the filtered PID from the parameters; T_f moved (or dropped) is caught."""
+    cert = json.loads(filtered_cert.read_text(encoding="utf-8"))
+    assert cert["controller"]["T_f"] == 0.02
+    kw = {"plant_dir": FILTERED_SPEC.parent / "plants", "spec_path": FILTERED_SPEC}
+    if edit == "T_f scaled":
+        check_certificate(filtered_cert, **kw)  # the certificate as written passes
+        cert["controller"]["T_f"] = 0.022
+    else:
+        del cert["controller"]["T_f"]
+    msg = _fails(_write(tmp_path, "filtered-pid", cert), **kw)
+    assert "feedback path Kc (Kp + Ki I + Kd D) vs -(y_m -> u) of state_space" in msg, msg
+    want = ("T_f (spec measurement_filter.time_constant)" if edit == "T_f scaled"
+            else "the spec asks for measurement_filter")
+    assert want in msg, msg
