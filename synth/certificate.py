@@ -29,7 +29,7 @@ __all__ = ["certificate", "lock_certificate", "design_from_certificate", "contro
 BUILD_ONLY = ("timing", "other_designs", "versions", "lock")
 # what a certificate holds; raised when a version derives more from a design (a new field, a renamed one): a
 # committed lock of an older format then keeps its design and gets its derived sections anew (synth.lock)
-CERTIFICATE_FORMAT = 1
+CERTIFICATE_FORMAT = 2
 NUMERICAL_PACKAGES = ("numpy", "scipy", "control", "osqp", "cvxpy", "casadi", "numba", "llvmlite", "highspy",
                       "clarabel", "matplotlib")
 
