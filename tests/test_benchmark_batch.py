@@ -1,7 +1,7 @@
 """The public PID benchmark batch (benchmarks/batch/): one plant per family compiled, the engine at or ahead of classical.
 
-``make bench`` compiles all of it (benchmarks/bench_batch.py); here one plant per family is
-compiled in one ``synth compile --jobs 2`` (locks into tmp_path, never into controllers/), and
+``make bench`` compiles all of it (benchmarks/bench_batch.py; ``--quick``: one plant per family); here
+two of them are compiled in one ``synth compile --jobs 2`` (locks into tmp_path, never into controllers/), and
 each must pass its spec, settle no slower than its classical design (SIMC, AMIGO or MIGO,
 computed by make_batch.py without synth) and reach an Ms no higher than the classical Ms
 rounded up at the third decimal. The classical design's numbers come from synth's verifier;
@@ -32,10 +32,15 @@ MB = bench_batch._make_batch()
 PLANTS = {p["name"]: p for p in MB.PLANTS}
 
 
+# compiled here: a stable lag with dead time and an integrating plant with dead time (two of the eight families);
+# every representative is compiled by `benchmarks/bench_batch.py --quick`, all twenty plants by `make bench`
+COMPILED = ["fotd-tau0.5", "int-delay"]
+
+
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory):
     out = tmp_path_factory.mktemp("batch")
-    res = bench_batch.run(out, jobs=2, stems=bench_batch.REPRESENTATIVES)
+    res = bench_batch.run(out, jobs=2, stems=COMPILED)
     assert not any((ROOT / "controllers" / f"{r['spec']}.json").exists() for r in res), "a lock left the tmp dir"
     return {r["plant"]: r for r in res}
 
@@ -154,7 +159,7 @@ def test_one_representative_per_family():
     assert sorted(fams) == sorted(MB.FAMILIES) and len(set(fams)) == len(fams) == 8
 
 
-@pytest.mark.parametrize("name", bench_batch.REPRESENTATIVES)
+@pytest.mark.parametrize("name", COMPILED)
 def test_engine_at_or_ahead_of_classical(rows, name):
     r = rows[name]
     assert r["verdict"] == "pass", r.get("error", r)
@@ -167,7 +172,7 @@ def test_engine_at_or_ahead_of_classical(rows, name):
     assert r["pm_deg"] >= 45.0
 
 
-@pytest.mark.parametrize("name", bench_batch.REPRESENTATIVES)
+@pytest.mark.parametrize("name", COMPILED)
 def test_classical_reference_agrees_with_make_batch(rows, name):
     """synth's verifier and make_batch.py's scipy loop give the classical design the same Ms, PM and settling."""
     p, r = PLANTS[name], rows[name]
@@ -182,7 +187,7 @@ def test_classical_reference_agrees_with_make_batch(rows, name):
 
 
 def test_table_has_every_plant_and_its_numbers(rows):
-    res = [rows[n] for n in bench_batch.REPRESENTATIVES]
+    res = [rows[n] for n in COMPILED]
     text = bench_batch.table(res)
     body = [ln for ln in text.splitlines() if ln.startswith("| ") and not ln.startswith("| family")]
     assert len(body) == len(res)
