@@ -7,10 +7,22 @@ description: >-
   releases under position control back to 0 mm. The controllers are the committed ones of
   the per-finger specs; every phase is checked for every finger.
 kind: gripper-sequence
-fingers:
-  - {name: finger1, position_spec: specs/ipmc1-position-pid.yaml, force_spec: specs/ipmc1-force-pid.yaml, object_at: 0.20 mm}
-  - {name: finger2, position_spec: specs/ipmc2-position-pid.yaml, force_spec: specs/ipmc2-force-pid.yaml, object_at: 0.20 mm}
-  - {name: finger3, position_spec: specs/ipmc3-position-pid.yaml, force_spec: specs/ipmc3-force-pid.yaml, object_at: 0.15 mm}
+fingers:   # per finger: its two models, and the spec of each loop whose committed controller it runs
+  - name: finger1
+    plants: {position: ipmc1-position, force: ipmc1-force}
+    position_spec: specs/ipmc1-position-pid.yaml
+    force_spec: specs/ipmc1-force-pid.yaml
+    object_at: 0.20 mm
+  - name: finger2
+    plants: {position: ipmc2-position, force: ipmc2-force}
+    position_spec: specs/ipmc2-position-pid.yaml
+    force_spec: specs/ipmc2-force-pid.yaml
+    object_at: 0.20 mm
+  - name: finger3
+    plants: {position: ipmc3-position, force: ipmc3-force}
+    position_spec: specs/ipmc3-position-pid.yaml
+    force_spec: specs/ipmc3-force-pid.yaml
+    object_at: 0.15 mm
 actuator: {min: -3 V, max: 3 V}
 phases:
   approach_at: 2 s       # position regulated to zero before (the dissertation initialises for 18-20 s)

@@ -1,11 +1,20 @@
 """The gripper sequence stage: committed finger controllers run together through pick, hold and release.
 
 ``run_sequence`` reads a sequence file (:mod:`synth.spec.sequence`), rebuilds every
-finger's position and force controllers from their lock certificates, simulates each
-finger with the two-mode model of :mod:`synth.sim.hybrid`, checks every phase's
+finger's position and force controllers from their lock certificates (any family: PID, LQR,
+MPC; :func:`synth.certificate.design_from_certificate`), simulates each finger with the
+two-mode model of :mod:`synth.sim.hybrid` (each law sample by sample, an MPC's QP included;
+bumpless switches; the specs' computation delay on one delay line), checks every phase's
 requirements by their definitions (STEPSPECS on the force and position steps, contact
 timing, hold error, voltage, the voltage jump at each switch) and writes
-``<out>/<stem>/sequence.json``, one CSV per finger and a plot per finger.
+``<out>/<stem>/sequence.json``, one CSV per finger and one plot of every finger.
+
+A finger's controller is refused with a located error (file, line; nothing written) when its
+spec has no committed certificate, the certificate is stale or fails its spec, its plant
+measures the other loop's quantity (a position controller named as ``force_spec``), the
+finger's plant of that loop (``plants``) is not one the spec was designed for, an MPC's QP
+bounds the voltage to other limits than the sequence's actuator, or the finger's two specs
+declare different computation delays.
 
 A ``kind: position-sequence`` file is the position-only pick-hold-drop of Fig. 6-14 (fingers
 without a force model, e.g. the spoon-tipped ones of Section 6.3): each finger's committed
@@ -26,11 +35,14 @@ import numpy as np
 
 from .version import __version__
 from .analysis.stepinfo import step_metrics
-from .errors import SpecError
+from .errors import InputError, SpecError
 from .report.files import csv_text, staged_directory, write_json_atomic, write_text_atomic
 from .report.plots import position_sequence_plot, sequence_plot
 from .sim.closedloop import simulate
-from .sim.hybrid import simulate_finger
+from .families import loop_controller
+from .sim.closedloop import tf_to_ss
+from .sim.hybrid import run_finger
+from .sim.runner import simulate_runner
 from .spec.load import load_problem
 from .spec.sequence import PositionSequenceSpec, SequenceSpec
 from .strict import validate_document
@@ -51,15 +63,29 @@ class SequenceResult:
 
 
 @dataclass
+class _Loop:
+    """One loop of a finger: the committed controller it runs and the model of the strip it acts on."""
+
+    problem: object      # DesignProblem of the spec
+    design: object       # the certificate's design (any family)
+    cert: str            # the lock's path
+    plant: object        # Plant: the finger's model of this loop (the spec's, computation delay included)
+    model_tf: tuple      # (num, den) of that model without the computation delay (the loop's delay line carries it)
+    model: object        # its DiscreteSS
+    runner: object = None  # the law run sample by sample (synth.families.loop_controller), built per run
+
+    @property
+    def family(self) -> str:
+        return self.design.family
+
+
+@dataclass
 class _Finger:
     name: str
     entry: object
-    position: object  # DesignProblem of the position spec
-    force: object
-    pos_design: object
-    force_design: object
-    pos_cert: str
-    force_cert: str
+    pos: _Loop
+    frc: _Loop
+    computation_delay: int  # samples, the same for both loops (one rig)
     object_at: float       # position unit
     approach_to: float     # position unit
     release_to: float      # position unit
@@ -67,6 +93,14 @@ class _Finger:
     grasp_force: float
     unload_force: float
     hold_error_max: float | None
+
+    @property
+    def position(self):
+        return self.pos.problem
+
+    @property
+    def force(self):
+        return self.frc.problem
 
 
 def _qty(value, unit, data, key, spath) -> float:
@@ -77,30 +111,83 @@ def _qty(value, unit, data, key, spath) -> float:
 
 
 def _design_for(spec_path: str, controllers: Path, data, key, spath):
+    """(problem, design, lock path) of the committed certificate of ``spec_path``: current and passing.
+
+    Located errors (``key`` in the sequence file): no spec, no lock, a lock stale for the spec or its
+    plants (:func:`synth.lock.stale_reasons`), a lock whose verdict is ``fail``, a plant with feedthrough.
+    """
     from .certificate import design_from_certificate, read_certificate
+    from .lock import stale_reasons
+    loc = position_of(data, key, spath)
     p = Path(spec_path)
     if not p.is_absolute():
         p = (Path(spath).parent / p) if not p.exists() else p
     try:
         problem = load_problem(p)
     except FileNotFoundError:
-        raise SpecError(f"spec {spec_path!r} not found", position_of(data, key, spath)) from None
+        raise SpecError(f"spec {spec_path!r} not found", loc) from None
     lock = controllers / f"{p.stem}.json"
     if not lock.is_file():
-        raise SpecError(f"no committed controller {lock} for {spec_path}: compile it first",
-                        position_of(data, key, spath))
-    cert = read_certificate(lock)
-    if cert.get("spec_sha256") != problem.spec_sha256:
-        raise SpecError(f"{lock} was written for another version of {spec_path}: recompile it",
-                        position_of(data, key, spath))
-    design = design_from_certificate(cert, problem)
-    if design.runner is not None:
-        raise SpecError(f"{spec_path}: a {design.family} controller runs an optimisation each sample; the gripper "
-                        "sequence switches linear controllers (pid, lqr)", position_of(data, key, spath))
+        raise SpecError(f"no committed controller {lock} for {spec_path}: compile it first", loc)
+    try:
+        cert = read_certificate(lock)
+    except InputError as exc:
+        raise SpecError(f"{spec_path}: {exc}", loc) from None
+    stale = stale_reasons(problem, cert)
+    if stale:
+        raise SpecError(f"{lock} is not the current certificate of {spec_path}: {stale[0]}", loc)
+    if cert.get("verdict") == "fail":
+        raise SpecError(f"the committed controller {lock} fails its spec {spec_path} (verdict fail): a sequence runs "
+                        "only controllers that meet their specs", loc)
     if problem.plant.has_feedthrough:
         raise SpecError(f"{spec_path}: plant {problem.plant.name} has direct feedthrough; the finger model needs "
-                        "strictly proper plants", position_of(data, key, spath))
+                        "strictly proper plants", loc)
+    design = design_from_certificate(cert, problem)
     return problem, design, str(lock)
+
+
+def _loop_for(spec_path: str, loop: str, finger: str, plant_name: str, controllers: Path, data, key, spath,
+              u_limits: tuple) -> _Loop:
+    """The ``loop`` ("position" or "force") of ``finger``: its spec's committed controller on the finger's plant.
+
+    Beyond :func:`_design_for`: the spec's plant must measure the loop's quantity (a position
+    controller cannot run a force phase), the finger's plant of that loop must be one the spec was
+    designed for (its nominal plant or one it names), and an MPC's QP must bound the voltage at the
+    sequence's actuator limits (its law clips to its own).
+    """
+    loc = position_of(data, key, spath)
+    problem, design, lock = _design_for(spec_path, controllers, data, key, spath)
+    quantity = problem.plant.quantity
+    if quantity != loop:
+        raise SpecError(f"{finger}: {spec_path} is a {quantity} controller (plant {problem.plant.name}); the {loop} "
+                        f"phases need a {loop} controller: name a {loop} spec as {loop}_spec", loc)
+    plants = {pl.name: pl for pl in (problem.plants or (problem.plant,))}
+    if plant_name not in plants:
+        raise SpecError(f"{finger}: {spec_path} controls {', '.join(plants)}, not {finger}'s {loop} plant "
+                        f"{plant_name} (plants.{loop}): name a spec designed for it", loc)
+    if design.runner is not None and (problem.u_min, problem.u_max) != tuple(u_limits):
+        raise SpecError(f"{finger}: the {design.family} of {spec_path} bounds the voltage to [{problem.u_min:g}, "
+                        f"{problem.u_max:g}] V in its QP, the sequence's actuator is [{u_limits[0]:g}, "
+                        f"{u_limits[1]:g}] V: they must be the same", loc)
+    plant = plants[plant_name]
+    num, den = _without_computation_delay(plant, problem.computation_delay_samples)
+    return _Loop(problem, design, lock, plant, (num, den), tf_to_ss(num, den))
+
+
+def _without_computation_delay(plant, samples: int):
+    """num, den of ``plant`` without the spec's computation delay (its last ``samples`` zeros of den).
+
+    :func:`synth.plant.library.with_input_delay` appended them; the plant file's own input delay
+    stays (a delay line of that model). The finger's loop carries the computation delay itself, in
+    one line shared by both models (:func:`synth.sim.hybrid.run_finger`).
+    """
+    num, den = plant.num, plant.den
+    if samples:
+        if den.size <= samples or np.any(den[-samples:] != 0):
+            raise ValueError(f"plant {plant.name}: its denominator does not end in the {samples} zeros of the "
+                             "computation delay")
+        den = den[:-samples]
+    return num, den
 
 
 def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
@@ -115,15 +202,23 @@ def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
     seq = validate_document(SequenceSpec, data, spath, SpecError, what="sequence")
     fingers = []
     Ts = None
+    lim = (seq.actuator.min, seq.actuator.max)
     for i, f in enumerate(seq.fingers):
-        pos, pdes, pc = _design_for(f.position_spec, Path(controllers), data, ("fingers", i, "position_spec"), spath)
-        frc, fdes, fc = _design_for(f.force_spec, Path(controllers), data, ("fingers", i, "force_spec"), spath)
-        for pr, key in ((pos, "position_spec"), (frc, "force_spec")):
+        pos = _loop_for(f.position_spec, "position", f.name, f.plants.position, Path(controllers), data,
+                        ("fingers", i, "position_spec"), spath, lim)
+        frc = _loop_for(f.force_spec, "force", f.name, f.plants.force, Path(controllers), data,
+                        ("fingers", i, "force_spec"), spath, lim)
+        for lp, key in ((pos, "position_spec"), (frc, "force_spec")):
             if Ts is None:
-                Ts = pr.Ts
-            if not math.isclose(pr.Ts, Ts):
-                raise SpecError(f"{f.name}: {pr.plant.name} has Ts {pr.Ts:g} s, the others {Ts:g} s",
+                Ts = lp.problem.Ts
+            if not math.isclose(lp.problem.Ts, Ts):
+                raise SpecError(f"{f.name}: {lp.plant.name} has Ts {lp.problem.Ts:g} s, the others {Ts:g} s",
                                 position_of(data, ("fingers", i, key), spath))
+        nd = (pos.problem.computation_delay_samples, frc.problem.computation_delay_samples)
+        if nd[0] != nd[1]:  # one rig computes both loops: one delay from measuring to applying
+            raise SpecError(f"{f.name}: {f.force_spec} declares a computation delay of {nd[1]} samples, "
+                            f"{f.position_spec} {nd[0]}: the finger's two loops run on one rig, with one delay",
+                            position_of(data, ("fingers", i, "force_spec"), spath))
         punit, funit = pos.plant.output_unit, frc.plant.output_unit
         obj = _qty(f.object_at, punit, data, ("fingers", i, "object_at"), spath)
         if obj <= 0:
@@ -138,7 +233,7 @@ def load_sequence(path: str | Path, controllers: str | Path = "controllers"):
         hold = None if rq.hold_error_max is None else \
             _qty(rq.hold_error_max, funit, data, ("requirements", "hold_error_max"), spath)
         fingers.append(_Finger(
-            f.name, f, pos, frc, pdes, fdes, pc, fc, obj, app,
+            f.name, f, pos, frc, nd[0], obj, app,
             _qty(ph.release_to, punit, data, ("phases", "release_to"), spath),
             _qty(ph.touch_force, funit, data, ("phases", "touch_force"), spath),
             _qty(ph.grasp_force, funit, data, ("phases", "grasp_force"), spath),
@@ -168,7 +263,7 @@ def _step(t, y, k0, k1, start, value, rq, label, unit, checks, metrics):
 def _verify_finger(seq, fg: _Finger, tr):
     ph, rq = seq.phases, seq.requirements
     t = tr.t
-    punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
+    punit, funit = fg.pos.plant.output_unit, fg.frc.plant.output_unit
     touch, grasp, rel_to = fg.touch_force, fg.grasp_force, fg.release_to
     k_app = int(np.searchsorted(t, ph.approach_at - 1e-9))
     k_grasp = int(np.searchsorted(t, ph.grasp_at - 1e-9))
@@ -211,12 +306,14 @@ def _verify_finger(seq, fg: _Finger, tr):
     jumps = []
     for k, a, b in tr.switches:
         j = abs(tr.u[k] - tr.u[k - 1]) if k > 0 else abs(tr.u[k])
+        fam = {0: fg.pos.family, 1: fg.frc.family}
         jumps.append({"k": k, "t_s": float(t[k]), "from": "force" if a else "position", "to": "force" if b else "position",
-                      "voltage_jump_V": float(j)})
+                      "from_family": fam[a], "to_family": fam[b], "voltage_jump_V": float(j)})
         checks.append(requirement_check("switch.voltage_jump", float(j), rq.switch_jump_max, "V",
-                                        detail=f"|u(k) - u(k-1)| at the switch to {'force' if b else 'position'} "
-                                               f"control at {t[k]:g} s"))
+                                        detail=f"|u(k) - u(k-1)| at the switch from {fam[a]} {'force' if a else 'position'} "
+                                               f"to {fam[b]} {'force' if b else 'position'} control at {t[k]:g} s"))
     metrics["switches"] = jumps
+    metrics["switch_jump_max_V"] = max((j["voltage_jump_V"] for j in jumps), default=0.0)
     # the applied voltage is information (true saturation keeps it inside the limits), not a requirement
     lo, hi = seq.actuator.min, seq.actuator.max
     metrics["u_max_V"], metrics["u_min_V"] = float(np.max(tr.u)), float(np.min(tr.u))
@@ -230,6 +327,18 @@ def _finger_verdict(name: str, checks: list, messages: list) -> bool:
         if not c.passed:
             messages.append(f"{name}: {c.name} = {c.value:.4g} {c.unit}, limit {c.limit:g}")
     return all(c.passed for c in checks)
+
+
+def _model_row(lp: _Loop) -> dict:
+    """The strip's model of one loop as the report publishes it: num/den without the computation delay."""
+    return {"num": np.asarray(lp.model_tf[0]).tolist(), "den": np.asarray(lp.model_tf[1]).tolist()}
+
+
+def _qp_stats(runner) -> dict:
+    """An MPC loop's QP record over the sequence: solves, the most iterations one took, fallbacks (deterministic)."""
+    st = runner.stats
+    return {"qp_solves": int(st.osqp_calls), "qp_iterations_max": int(st.osqp_iters_max),
+            "qp_fallbacks": int(st.failures)}
 
 
 def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: str | Path = "controllers",
@@ -252,27 +361,33 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
     t = np.arange(N) * Ts
     k_rel = int(np.searchsorted(t, ph.release_at - 1e-9))
     rows, trajs, messages = [], [], []
+    lim = (seq.actuator.min, seq.actuator.max)
     for fg in fingers:
-        punit, funit = fg.position.plant.output_unit, fg.force.plant.output_unit
+        punit, funit = fg.pos.plant.output_unit, fg.frc.plant.output_unit
         r_pos = np.where(t >= ph.approach_at - 1e-12, fg.approach_to, 0.0)
+        if ph.approach_ramp > 0:  # a gentler approach: the tip meets the object nearer the voltage that holds it
+            r_pos = fg.approach_to * np.clip((t - ph.approach_at) / ph.approach_ramp, 0.0, 1.0)
         r_pos = np.where(t >= ph.release_at - 1e-12, fg.release_to, r_pos)
         r_f = np.where(t >= ph.grasp_at - 1e-12, fg.grasp_force, fg.touch_force)
         r_f = np.where(t >= ph.release_at - 1e-12, 0.0, r_f)
+        for lp in (fg.pos, fg.frc):
+            lp.runner = loop_controller(lp.design, lim)
         ts0 = time.perf_counter()
-        tr = simulate_finger(t, fg.position.plant_ss(), fg.force.plant_ss(), fg.pos_design.controller,
-                             fg.pos_design.anti_windup, fg.force_design.controller, fg.force_design.anti_windup,
-                             fg.object_at, r_pos, r_f, k_rel, (seq.actuator.min, seq.actuator.max), fg.unload_force)
+        tr = run_finger(t, fg.pos.model, fg.frc.model, fg.pos.runner, fg.frc.runner, fg.object_at, r_pos, r_f, k_rel,
+                        lim, fg.unload_force, fg.computation_delay)
         sim_s = time.perf_counter() - ts0
         checks, metrics = _verify_finger(seq, fg, tr)
+        metrics["qp"] = {name: _qp_stats(lp.runner) for name, lp in (("position", fg.pos), ("force", fg.frc))
+                         if lp.design.runner is not None}
         passed = _finger_verdict(fg.name, checks, messages)
-        log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; contact at {metrics['contact_time_s']} s, "
-            f"simulated in {sim_s * 1e3:.1f} ms")
+        log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; position {fg.pos.family}, force {fg.frc.family}; contact "
+            f"at {metrics['contact_time_s']} s, simulated in {sim_s * 1e3:.1f} ms")
         rows.append({"name": fg.name, "passed": passed, "object_at": fg.object_at, "position_unit": punit,
-                     "force_unit": funit, "position_plant": fg.position.plant.name,
-                     "force_plant": fg.force.plant.name, "position_controller": fg.pos_cert,
-                     "force_controller": fg.force_cert,
-                     "position_plant_model": {"num": fg.position.plant.num.tolist(), "den": fg.position.plant.den.tolist()},
-                     "force_plant_model": {"num": fg.force.plant.num.tolist(), "den": fg.force.plant.den.tolist()},
+                     "force_unit": funit, "position_plant": fg.pos.plant.name,
+                     "force_plant": fg.frc.plant.name, "position_controller": fg.pos.cert,
+                     "force_controller": fg.frc.cert, "position_family": fg.pos.family, "force_family": fg.frc.family,
+                     "computation_delay_samples": fg.computation_delay,
+                     "position_plant_model": _model_row(fg.pos), "force_plant_model": _model_row(fg.frc),
                      "csv": f"{fg.name}.csv", "metrics": metrics, "requirements": [c.to_dict() for c in checks],
                      "simulation_ms": sim_s * 1e3})
         trajs.append(tr)
@@ -287,11 +402,15 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
     cert = {"synth_version": __version__, "sequence": spath,
             "sequence_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "passed": bool(passed),
             "Ts": Ts, "duration_s": ph.duration, "actuator": {"min_V": seq.actuator.min, "max_V": seq.actuator.max},
-            "model": "see synth.sim.hybrid: free deflection Gp u always; contact from the first approach sample with "
-                     "p >= object_at; then tip blocked at object_at, F = max(0, Gf (u - u_c)) from rest, u_c the voltage "
-                     "at contact; at release_at the force reference goes to 0 and position control takes over once F <= "
-                     "unload_force; released contact ends when Gf (u - u_c) <= 0; bumpless switches set the incoming "
-                     "controller's integrator so its first output equals the previous applied voltage",
+            "model": "see synth.sim.hybrid: free deflection Gp v always, v = u delayed by the computation delay (none: "
+                     "v = u); contact from the first approach sample with p >= object_at; then tip blocked at object_at, "
+                     "F = max(0, Gf (v - u_c)) from rest, u_c the voltage at the strip at contact; at release_at the "
+                     "force reference goes to 0 and position control takes over once F <= unload_force; released "
+                     "contact ends when Gf (v - u_c) <= 0; each controller (any family) runs sample by sample, and a "
+                     "bumpless switch starts the incoming one at the state whose first output is the previous applied "
+                     "voltage (synth.sim.sample.bumpless_state: every non-integrating mode at its steady value, the "
+                     "integrating mode -- a PID's or an LQR's integrator, an MPC's disturbance estimate -- taking up "
+                     "the difference; an MPC's plan at that voltage, its QP's iterates reset)",
             "gripper_requirements": [grip.to_dict()], "fingers": rows, "wall_s": time.perf_counter() - t0}
     out = Path(out_dir) / path.stem
     with staged_directory(out) as tmp:
@@ -300,8 +419,9 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
                 "t": tr.t, "mode": tr.mode, "contact": tr.contact, "r_position": tr.r_position, "position": tr.position,
                 "free_deflection": tr.free_deflection, "r_force": tr.r_force, "force": tr.force, "u": tr.u}))
         write_json_atomic(tmp / "sequence.json", cert)
-        sequence_plot(tmp / "sequence.png", [(fg.name, fg.object_at, fg.position.plant.output_unit,
-                                              fg.force.plant.output_unit, tr) for fg, tr in zip(fingers, trajs)])
+        sequence_plot(tmp / "sequence.png", [(f"{fg.name} (position {fg.pos.family}, force {fg.frc.family})",
+                                              fg.object_at, fg.pos.plant.output_unit, fg.frc.plant.output_unit, tr)
+                                             for fg, tr in zip(fingers, trajs)])
     return SequenceResult(spath, bool(passed), cert, messages, out)
 
 
@@ -325,6 +445,14 @@ def _load_position_sequence(spath: str, data, controllers: Path):
     for i, f in enumerate(seq.fingers):
         key = ("fingers", i, "position_spec")
         pos, des, lock = _design_for(f.position_spec, controllers, data, key, spath)
+        if pos.plant.quantity != "position":
+            raise SpecError(f"{f.name}: {f.position_spec} is a {pos.plant.quantity} controller (plant "
+                            f"{pos.plant.name}); a position sequence needs a position controller",
+                            position_of(data, key, spath))
+        if des.runner is not None and (pos.u_min, pos.u_max) != (seq.actuator.min, seq.actuator.max):
+            raise SpecError(f"{f.name}: the {des.family} of {f.position_spec} bounds the voltage to [{pos.u_min:g}, "
+                            f"{pos.u_max:g}] V in its QP, the sequence's actuator is [{seq.actuator.min:g}, "
+                            f"{seq.actuator.max:g}] V: they must be the same", position_of(data, key, spath))
         if Ts is None:
             Ts = pos.Ts
         if not math.isclose(pos.Ts, Ts):
@@ -400,8 +528,12 @@ def _run_position_sequence(path: Path, seq, fingers, out_dir, t0: float, log) ->
         r = np.where(t >= ph.grasp_at - 1e-9, fg.grasp_to, 0.0)
         r = np.where(t >= ph.release_at - 1e-9, fg.release_to, r)
         ts0 = time.perf_counter()
-        tr = simulate(fg.position.plant_ss(), fg.design.controller, t, r, u_limits=(seq.actuator.min, seq.actuator.max),
-                      anti_windup=fg.design.anti_windup)
+        lim = (seq.actuator.min, seq.actuator.max)
+        if fg.design.runner is not None:  # an MPC: its QP law sample by sample (at its spec's limits, checked on load)
+            tr = simulate_runner(fg.position.plant_ss(), fg.design.runner, t, r, u_limits=lim)
+        else:
+            tr = simulate(fg.position.plant_ss(), fg.design.controller, t, r, u_limits=lim,
+                          anti_windup=fg.design.anti_windup)
         sim_s = time.perf_counter() - ts0
         checks, metrics = _verify_position_finger(seq, fg, tr)
         passed = _finger_verdict(fg.name, checks, messages)

@@ -34,7 +34,7 @@ from .spec.load import load_problem
 from .verify.montecarlo import verify_uncertainty
 from .verify.verifier import Verification, objective_value, verify
 
-__all__ = ["LockCheck", "LockDecision", "check_certificate", "check_locked", "verify_locked", "read_lock",
+__all__ = ["LockCheck", "LockDecision", "check_certificate", "stale_reasons", "check_locked", "verify_locked", "read_lock",
            "decide_lock", "refreshed_certificate", "changed_numbers", "same_value", "LOCK_MARGIN", "VERIFY_REL_TOL", "VERIFY_ABS_TOL"]
 
 VERIFY_REL_TOL = 1e-6  # a re-simulated requirement value may differ from the recorded one by this much, relative
@@ -55,17 +55,12 @@ class LockCheck:
     uncertainty: list = field(default_factory=list)  # the uncertainty sets' reports, recomputed
 
 
-def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | None = None,
-                      uncertainty: list | None = None) -> LockCheck:
-    """Re-check certificate ``cert`` against ``problem`` (pure: no files).
+def stale_reasons(problem: DesignProblem, cert: dict) -> list:
+    """Why certificate ``cert`` is not the current one of ``problem``, without re-simulating (empty: it is).
 
-    The controller is rebuilt from the certificate and verified again (``ver``, when given,
-    is that verification already computed for the same controller in this process); the
-    proofs of infeasibility are recomputed; every recorded requirement value must come out
-    the same within :data:`VERIFY_REL_TOL` / :data:`VERIFY_ABS_TOL`, the verdict and the pass
-    counts of the uncertainty sets exactly. An MPC certificate whose law is not the embedded OSQP law
-    (:func:`synth.families.mpc.embedded_law_problems`: a lock written before the law was OSQP's generated
-    code) is refused before anything is re-simulated.
+    The spec's hash, every plant's hash and the computation delay must be those the certificate
+    records; then an MPC's law must be the embedded OSQP law (a lock written before the law was
+    OSQP's generated code is stale). Each reason ends in what to do.
     """
     msgs = []
     lock = cert.get("spec", "the certificate")
@@ -82,15 +77,33 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
         msgs.append(f"{lock} records a computation delay of {cert.get('computation_delay_samples') or 0} samples, the "
                     f"spec {problem.computation_delay_samples}: recompile")
     if msgs:
-        return LockCheck(False, msgs, None, cert)
+        return msgs
     entry = cert.get("controller") or {}
     if entry.get("type") == "mpc":  # the law verified and exported is OSQP's embedded one; an older law is stale
         from .families.mpc import embedded_law_problems
         bad = embedded_law_problems(entry.get("law"), getattr(problem.controller, "osqp_max_iter", 4000))
         if bad:
             why = "; ".join(bad[:4]) + ("; ..." if len(bad) > 4 else "")
-            return LockCheck(False, [f"the MPC law of the certificate of {lock} is not the embedded OSQP law this "
-                                     f"synth verifies and exports ({why}): recompile with --relock"], None, cert)
+            return [f"the MPC law of the certificate of {lock} is not the embedded OSQP law this "
+                    f"synth verifies and exports ({why}): recompile with --relock"]
+    return []
+
+
+def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | None = None,
+                      uncertainty: list | None = None) -> LockCheck:
+    """Re-check certificate ``cert`` against ``problem`` (pure: no files).
+
+    The controller is rebuilt from the certificate and verified again (``ver``, when given,
+    is that verification already computed for the same controller in this process); the
+    proofs of infeasibility are recomputed; every recorded requirement value must come out
+    the same within :data:`VERIFY_REL_TOL` / :data:`VERIFY_ABS_TOL`, the verdict and the pass
+    counts of the uncertainty sets exactly. An MPC certificate whose law is not the embedded OSQP law
+    (:func:`synth.families.mpc.embedded_law_problems`: a lock written before the law was OSQP's generated
+    code) is refused before anything is re-simulated.
+    """
+    msgs = stale_reasons(problem, cert)
+    if msgs:
+        return LockCheck(False, msgs, None, cert)
     design = design_from_certificate(cert, problem)
     ver = verify(problem, design) if ver is None else ver
     cache = {e["key"]: e for e in cert.get("verification", {}).get("physical_limit", {}).get("entries", [])}

@@ -7,10 +7,11 @@ import numpy as np
 
 from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
+from ..sim.sample import LinearRunner
 from . import lqr, mpc, pid
 from .base import Design
 
-__all__ = ["REGISTRY", "get_family", "controller_entry", "design_from_entry"]
+__all__ = ["REGISTRY", "get_family", "controller_entry", "design_from_entry", "loop_controller"]
 
 REGISTRY = {
     "pid": SimpleNamespace(name="pid", config_model=pid.PIDConfig, synthesize=pid.synthesize,
@@ -70,3 +71,16 @@ def design_from_entry(entry: dict, problem: DesignProblem | None = None, method:
     return Design(entry["type"], {k: v for k, v in entry.items() if k not in ("state_space",)}, ss,
                   np.asarray(s["anti_windup"], float), np.asarray(entry["num"], float), np.asarray(entry["den"], float),
                   {}, method)
+
+
+def loop_controller(design: Design, u_limits: tuple[float, float]):
+    """The design's law run sample by sample, for a loop that switches controllers (the gripper sequence).
+
+    A linear law (PID, LQR) is its realisation with back-calculation at ``u_limits`` (V)
+    (:class:`synth.sim.sample.LinearRunner`); a law that is not linear (MPC) is its own runner, the QP
+    at its spec's limits. Either has ``reset``, ``step(r, y_m) -> u_cmd`` and ``start_at(r, y_m, u)``
+    (:mod:`synth.sim.sample`, "Loop controllers").
+    """
+    if design.runner is not None:
+        return design.runner
+    return LinearRunner(design.controller, design.anti_windup, u_limits)

@@ -62,6 +62,7 @@ from pydantic import Field, model_validator
 from ..errors import SpecError
 from ..problem import DesignProblem
 from ..sim.closedloop import DiscreteSS
+from ..sim.sample import bumpless_state
 from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, Design, EngineOptions, Tightening, default_bound, engine_report, noise_figures,
@@ -203,6 +204,7 @@ class MPCController:
         self.Mk0, self.Ca0, self.Ba0 = self.Mk[:, 0].copy(), self.Ca[0].copy(), self.Ba[:, 0].copy()
         self.KU, self.Hfull = self._unconstrained_map()
         self._z = np.zeros(n + 2)
+        self._lin = None  # the linear equivalent, built by the first start_at
         self.reset()
 
     def _lower(self, u_prev):
@@ -228,6 +230,26 @@ class MPCController:
         self.plan = np.zeros(self.N)
         self.k = 0
         self.stats = StepStats()
+        self.solver.warm_start(x=np.zeros(self.N), y=np.zeros(self.m))
+
+    def start_at(self, r: float, y: float, u: float) -> None:
+        """Take over a running loop at the applied voltage ``u`` (V), measuring y with reference r (output unit).
+
+        The state of the unconstrained law's linear equivalent (:meth:`linear_equivalent`, states
+        [x_hat(k|k-1); d_hat; u_prev]) is :func:`synth.sim.sample.bumpless_state`: the plant-state
+        estimate at its steady value for the current input, the disturbance estimate (the law's
+        integrating mode) taking up the difference, so that the closed form's first move is u; the
+        plan is u at every step (the warm start of the next QP and its fallback) and OSQP's iterates
+        are reset (x = z = y = 0), as the exported C code's ``init_bumpless`` does. When the closed form
+        meets no bound the next :meth:`step` with (r, y) returns u (to rounding); otherwise the QP's
+        first move, whose distance from u the caller measures.
+        """
+        if self._lin is None:  # the linear equivalent, once (a closed form of the weights)
+            self._lin = self.linear_equivalent()
+        x = bumpless_state(self._lin, np.array([r, y], float), float(u))
+        self.xa = np.asarray(x[:self.n + 1], float).copy()
+        self.u_prev = float(x[self.n + 1])
+        self.plan = np.full(self.N, min(max(float(u), self.umin), self.umax))
         self.solver.warm_start(x=np.zeros(self.N), y=np.zeros(self.m))
 
     def _unconstrained_map(self):
@@ -633,6 +655,7 @@ def mpc_design(problem: DesignProblem, cfg: MPCConfig, N: int, q: float, rho: fl
                          wd, cfg.measurement_noise, cfg.osqp_max_iter, dist, osqp_rho=osqp_rho)
     ctrl.rho_choice = None if rho_choice is None else dict(rho_choice)
     lin = ctrl.linear_equivalent()
+    ctrl._lin = lin  # what start_at takes over with (the bumpless switch)
     import control as ct  # minreal of the feedback path for the certificate's num/den
     sys_y = ct.ss(lin.A, lin.B[:, 1:2], lin.C.reshape(1, -1), lin.D[1], problem.Ts)
     tf_y = ct.minreal(ct.ss2tf(sys_y), tol=1e-9, verbose=False)

@@ -16,17 +16,30 @@ force model's unit):
   At ``release_at`` the force reference goes to zero (unloading); once the measured force
   is at or below ``unload_force`` the position controller takes over again and retracts.
 
-Bumpless switching: at a switch the incoming controller starts at rest for its current
-input with its first output equal to the voltage applied at the previous sample: every
-non-integrating mode at its steady value, the integrator mode absorbing the difference
-(:func:`bumpless_state`).
+Controllers of any family run sample by sample through one protocol (:mod:`synth.sim.sample`,
+"Loop controllers"): a linear law (PID, LQR) as :class:`synth.sim.sample.LinearRunner`, an MPC
+as its QP law (:class:`synth.families.mpc.MPCController`). The loop applies sat(u_cmd).
+
+Bumpless switching: at a switch the incoming controller takes over with its first output
+equal to the voltage applied at the previous sample (``start_at``, the state of
+:func:`bumpless_state`, the same computation as the exported C code's ``init_bumpless``): every
+non-integrating mode at its steady value for the current input, the integrating mode absorbing
+the difference -- a PID's integrator; an LQR's integrator, its observer and stored reference at
+their steady values; an MPC's disturbance estimate, the plant-state estimate at its steady
+value, the previous-voltage state and the plan at u, the QP's iterates reset (warm start from
+the plan). A linear law, unsaturated, so starts with no jump (to rounding); an MPC whose plan
+meets a limit solves its QP, and the jump that leaves is what the sequence reports and bounds.
 Saturation is true saturation; the active controller's back-calculation acts as in the
 linear simulator.
 
 Each sample is the one of :mod:`synth.sim.sample` (README "One sample of the closed loop"):
 a model with N samples of input dead time runs as its undelayed realisation fed from a
 delay line, x' = A x + B u_{k-N} (:class:`synth.sim.sample.PlantSampler`); the force model
-starts from rest at contact, its delay line holding its rest input (u - u_c = 0).
+starts from rest at contact, its delay line holding its rest input (u - u_c = 0). A
+computation delay of the controllers (a spec's ``computation_delay``, in its models as
+z^-N) is one more delay line between the controllers and the strip, shared by the two loops
+(the rig has one): the strip receives u_{k-N} in either mode, and u_c is the voltage at the
+strip at contact.
 """
 from __future__ import annotations
 
@@ -34,10 +47,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .closedloop import DiscreteSS, two_input
-from .sample import PlantSampler, controller_step
+from .closedloop import DiscreteSS
+from .sample import DelayLine, LinearRunner, PlantSampler, bumpless_state
 
-__all__ = ["FingerTrajectory", "simulate_finger", "bumpless_state"]
+__all__ = ["FingerTrajectory", "simulate_finger", "run_finger", "bumpless_state"]
 
 POSITION, FORCE = 0, 1
 
@@ -63,50 +76,22 @@ class FingerTrajectory:
     switches: list            # (k, from_mode, to_mode)
 
 
-def bumpless_state(ctrl: DiscreteSS, w: np.ndarray, u_target: float) -> np.ndarray:
-    """State of ``ctrl`` at rest for the constant input ``w`` = (r, ym) whose output is ``u_target``.
-
-    In modal coordinates every mode with eigenvalue lambda != 1 takes its steady value for
-    the current input, (V^-1 B w)_i / (1 - lambda_i) (so a derivative filter starts with
-    no kick); the integrator mode (lambda = 1) takes whatever makes the output equal
-    ``u_target``. Without an integrator the least-norm correction of the steady state is used.
-    """
-    B2, D2 = two_input(ctrl)
-    C = np.asarray(ctrl.C, float).reshape(-1)
-    if ctrl.n == 0:
-        return np.zeros(0)
-    ev, V = np.linalg.eig(ctrl.A)
-    bw = B2 @ w
-    if np.linalg.cond(V) < 1e10:
-        z = np.linalg.solve(V, bw.astype(complex))
-        integ = np.abs(ev - 1.0) < 1e-9
-        x = np.real(V @ np.where(integ, 0.0, z / np.where(integ, 1.0, 1.0 - ev)))
-        v = np.real(V[:, int(np.flatnonzero(integ)[0])]) if np.any(integ) else None
-    else:  # defective A (repeated modes): least-squares steady state, integrator from the null space of I - A
-        M = np.eye(ctrl.n) - ctrl.A
-        x = np.linalg.lstsq(M, bw, rcond=None)[0]
-        U, sv, Vt = np.linalg.svd(M)
-        v = Vt[-1] if sv[-1] < 1e-9 else None
-        if v is not None and (ctrl.n == 1 or sv[-2] >= 1e-9):
-            # one simple integrator beside repeated other modes (a PID's measurement filter is a double pole):
-            # every other mode at its steady value, as in the modal branch. P1 = v w'/(w' v) projects on the
-            # integrator (w its left null vector); (M + P1) x = (I - P1) B w has the solution with P1 x = 0
-            wl = U[:, -1]
-            wv = float(wl @ v)
-            if abs(wv) > 1e-9:
-                P1 = np.outer(v, wl) / wv
-                x = np.linalg.solve(M + P1, bw - P1 @ bw)
-    miss = u_target - float(C @ x + D2 @ w)
-    if v is not None and abs(float(C @ v)) > 1e-12:
-        return x + v * miss / float(C @ v)
-    cc = float(C @ C)
-    return x + C * miss / cc if cc > 0 else x
-
-
 def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos_aw: np.ndarray,
                     force_ctrl: DiscreteSS, force_aw: np.ndarray, object_at: float, r_position: np.ndarray,
                     r_force: np.ndarray, release_k: int, u_limits: tuple[float, float],
-                    unload_force: float = 0.0) -> FingerTrajectory:
+                    unload_force: float = 0.0, computation_delay: int = 0) -> FingerTrajectory:
+    """Run one finger through the sequence with two linear controllers (:func:`run_finger` with :class:`LinearRunner`).
+
+    ``pos_ctrl``, ``force_ctrl``: error-driven or two-input (r, y) controllers; ``pos_aw``, ``force_aw``
+    their back-calculation vectors. The other parameters are :func:`run_finger`'s.
+    """
+    return run_finger(t, Gp, Gf, LinearRunner(pos_ctrl, pos_aw, u_limits), LinearRunner(force_ctrl, force_aw, u_limits),
+                      object_at, r_position, r_force, release_k, u_limits, unload_force, computation_delay)
+
+
+def run_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, position, force, object_at: float, r_position: np.ndarray,
+               r_force: np.ndarray, release_k: int, u_limits: tuple[float, float], unload_force: float = 0.0,
+               computation_delay: int = 0) -> FingerTrajectory:
     """Run one finger through the sequence.
 
     Parameters
@@ -114,19 +99,31 @@ def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos
     t : ndarray
         Sample times, s.
     Gp, Gf : DiscreteSS
-        Strictly proper position (unit/V) and blocked-force (unit/V) models.
-    pos_ctrl, force_ctrl : DiscreteSS
-        Error-driven or two-input (r, y) controllers with their back-calculation vectors.
+        Strictly proper position (unit/V) and blocked-force (unit/V) models of the strip, without the
+        controllers' computation delay (a plant file's own input delay stays in them).
+    position, force : object
+        The two loops' controllers, run sample by sample (:mod:`synth.sim.sample`, "Loop controllers"):
+        ``reset()``, ``step(r, y_m) -> u_cmd`` (V), ``start_at(r, y_m, u)``; built for ``u_limits``.
     object_at : float
         Tip position of the object's surface (position unit, > 0).
     r_position, r_force : ndarray
         References of the two loops (the force reference is used from contact on).
     release_k : int
         Sample at which unloading starts (the force reference should be zero from here).
-    unload_force : float
-        Force (force unit) at or below which, after ``release_k``, position control takes over.
     u_limits : (float, float)
         Actuator limits, V.
+    unload_force : float
+        Force (force unit) at or below which, after ``release_k``, position control takes over.
+    computation_delay : int
+        Samples from measuring y_k to applying u_k (the specs' ``computation_delay``): one delay line
+        (:class:`synth.sim.sample.DelayLine`) between the controllers and the strip, shared by both loops,
+        so the strip receives v_k = u_{k-N}; the contact voltage u_c is the voltage at the strip when
+        contact begins.
+
+    Returns
+    -------
+    FingerTrajectory
+        ``u`` is the controllers' applied (saturated) voltage u_k, the one whose jumps the switches report.
     """
     if abs(Gp.D) > 0 or abs(Gf.D) > 0:
         raise ValueError("the gripper sequence needs strictly proper finger models")
@@ -135,44 +132,43 @@ def simulate_finger(t, Gp: DiscreteSS, Gf: DiscreteSS, pos_ctrl: DiscreteSS, pos
     out = {k: np.zeros(N) for k in ("mode", "contact", "position", "free", "force", "u", "uc")}
     xp = PlantSampler(Gp)
     xf = PlantSampler(Gf)
-    ctrls = {POSITION: (pos_ctrl, np.asarray(pos_aw, float)), FORCE: (force_ctrl, np.asarray(force_aw, float))}
-    two = {m: two_input(c) for m, (c, _) in ctrls.items()}
-    xc = {POSITION: np.zeros(pos_ctrl.n), FORCE: np.zeros(force_ctrl.n)}
+    line = DelayLine(computation_delay)  # the controllers' computation delay: one line ahead of the strip
+    ctrls = {POSITION: position, FORCE: force}
+    for c in ctrls.values():
+        c.reset()
     mode, contact, released = POSITION, False, False
     contact_k = lost_k = None
-    u_prev, u_c = 0.0, 0.0
+    u_prev, u_c, v_prev = 0.0, 0.0, 0.0
     switches = []
     retract_k = None
     for k in range(N):
         p = xp.output()
         if not contact and not released and k < release_k and p >= object_at:
-            contact, contact_k, u_c = True, k, u_prev
+            contact, contact_k, u_c = True, k, v_prev
             xf.reset()
         f_raw = xf.output() if contact else 0.0
         if contact and released and f_raw <= 0.0:
             contact, lost_k = False, k
-        force = max(f_raw, 0.0) if contact else 0.0
+        force_k = max(f_raw, 0.0) if contact else 0.0
         pos = object_at if contact else min(p, object_at)
-        if not released and k >= release_k and (force <= unload_force or contact_k is None):
+        if not released and k >= release_k and (force_k <= unload_force or contact_k is None):
             released, retract_k = True, k
         want = FORCE if (contact_k is not None and not released) else POSITION
-        ym = force if want == FORCE else pos
+        ym = force_k if want == FORCE else pos
         r = r_force[k] if want == FORCE else r_position[k]
-        w = np.array([r, ym])
         if want != mode:
-            xc[want] = bumpless_state(ctrls[want][0], w, u_prev)
+            ctrls[want].start_at(r, ym, u_prev)
             switches.append((k, mode, want))
             mode = want
-        ctrl, aw = ctrls[mode]
-        B2, D2 = two[mode]
-        u, ucmd, xc[mode] = controller_step(ctrl.A, B2, np.asarray(ctrl.C, float).reshape(-1), D2, aw, xc[mode],
-                                            r, ym, lo, hi)
-        xp.advance(u)
+        ucmd = ctrls[mode].step(r, ym)
+        u = min(max(ucmd, lo), hi)
+        v = line.push(u)
+        xp.advance(v)
         if contact:
-            xf.advance(u - u_c)
+            xf.advance(v - u_c)
         out["mode"][k], out["contact"][k], out["position"][k], out["free"][k] = mode, contact, pos, p
-        out["force"][k], out["u"][k], out["uc"][k] = force, u, ucmd
-        u_prev = u
+        out["force"][k], out["u"][k], out["uc"][k] = force_k, u, ucmd
+        u_prev, v_prev = u, v
     rf = np.where(out["mode"] == FORCE, r_force, 0.0)
     return FingerTrajectory(np.asarray(t), out["mode"].astype(int), out["contact"].astype(int), np.asarray(r_position),
                             out["position"], out["free"], rf, out["force"], out["u"], out["uc"], contact_k,

@@ -3,7 +3,8 @@
 A sequence runs several fingers together through approach (position control), touch
 (force control from the moment of contact), grasp (a larger force), hold and release
 (position control again), the pick-hold-release operation of Figs. 6-10 and 6-14. It
-designs nothing: every controller is the committed certificate of a spec.
+designs nothing: every controller is the committed certificate of a spec, of any family
+(PID, LQR, MPC), per finger and per loop.
 """
 from __future__ import annotations
 
@@ -15,15 +16,28 @@ from .schema import Actuator
 from ..quantities import OutputQuantity, Percent, Seconds, Volts
 from ..strict import StrictModel
 
-__all__ = ["SequenceSpec", "FingerEntry", "Phases", "SequenceRequirements", "StepRequirements",
+__all__ = ["SequenceSpec", "FingerEntry", "FingerPlants", "Phases", "SequenceRequirements", "StepRequirements",
            "PositionSequenceSpec", "PositionFinger", "PositionPhases", "PositionSequenceRequirements",
            "PositionStepRequirements"]
 
 
+class FingerPlants(StrictModel):
+    """The finger's two identified models, by plant name: every controller it runs must be designed for them."""
+
+    position: str = Field(min_length=1, max_length=120)
+    force: str = Field(min_length=1, max_length=120)
+
+
 class FingerEntry(StrictModel):
-    """One finger: the specs whose committed controllers (and nominal plants) it runs, and where the object is."""
+    """One finger: its plants, the specs whose committed controllers it runs (any family), where the object is.
+
+    ``position_spec`` runs the approach and the retract, ``force_spec`` touch, grasp, hold and
+    unloading; each names a spec whose committed certificate (``controllers/<stem>.json``) passes
+    and whose plants include the finger's plant of that loop.
+    """
 
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._+-]*$", max_length=40)
+    plants: FingerPlants
     position_spec: str
     force_spec: str
     object_at: OutputQuantity  # tip position of the object's surface (position unit)
@@ -34,6 +48,7 @@ class Phases(StrictModel):
 
     approach_at: Seconds
     approach_to: OutputQuantity  # position reference, beyond the object's surface so the tip reaches it
+    approach_ramp: Seconds = 0.0   # the approach reference ramps 0 -> approach_to over this long (0: a step)
     touch_force: OutputQuantity  # force reference from the moment of contact
     grasp_at: Seconds
     grasp_force: OutputQuantity
@@ -46,6 +61,8 @@ class Phases(StrictModel):
     def _order(self):
         if not 0 <= self.approach_at < self.grasp_at < self.release_at < self.duration:
             raise ValueError("phases must satisfy 0 <= approach_at < grasp_at < release_at < duration")
+        if not 0 <= self.approach_ramp < self.grasp_at - self.approach_at:
+            raise ValueError("approach_ramp must be at least 0 s and end before grasp_at")
         if self.duration > 600:
             raise ValueError("duration must be at most 600 s")
         return self
