@@ -72,3 +72,95 @@ def test_spec_given_to_sequence_says_what_to_run(tmp_path, capsys):
     code = main(["sequence", "specs/ipmc1-position-pid.yaml", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "is a spec, not a gripper sequence" in err and "synth compile" in err
+
+
+# --- any family, per finger and per loop --------------------------------------------------------------------
+FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr-position.yaml",
+               "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc-position.yaml"}
+
+
+@pytest.fixture(scope="module")
+def family_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seqfam")
+    code = main(["sequence", *(str(p.relative_to(ROOT)) for p in FAMILY_SEQS.values()), "--out", str(out)])
+    return code, {fam: json.loads((out / p.stem / "sequence.json").read_text()) for fam, p in FAMILY_SEQS.items()}
+
+
+@pytest.mark.parametrize("fam", ["lqr", "mpc"])
+def test_a_sequence_of_position_lqrs_or_mpcs_passes_with_bumpless_switches(family_runs, fam):
+    code, certs = family_runs
+    cert = certs[fam]
+    assert code == 0 and cert["passed"], [(f["name"], [r["name"] for r in f["requirements"] if not r["passed"]])
+                                          for f in cert["fingers"]]
+    for i, f in enumerate(cert["fingers"], 1):
+        assert (f["position_family"], f["force_family"]) == (fam, "pid")
+        assert f["position_controller"].endswith(f"ipmc{i}-position-{fam}.json")
+        sw = f["metrics"]["switches"]
+        assert [(s["from_family"], s["to_family"]) for s in sw] == [(fam, "pid"), ("pid", fam)]
+        # into the force PID (its integrator) and back into the LQR (integrator, observer) or the MPC (disturbance
+        # estimate, plan): a linear law, unsaturated, takes over to rounding
+        assert f["metrics"]["switch_jump_max_V"] < 1e-9
+        assert all(r["passed"] for r in f["requirements"] if r["name"] == "switch.voltage_jump")
+        if fam == "mpc":
+            assert set(f["metrics"]["qp"]) == {"position"}
+
+
+def _bad(tmp_path, capsys, edit, controllers=ROOT / "controllers"):
+    """Run the all-PID sequence after ``edit(text) -> text``; (exit code, stderr, the sequence's lines)."""
+    bad = tmp_path / "bad.yaml"
+    text = edit(SEQ.read_text().replace("specs/", str(ROOT / "specs") + "/"))
+    bad.write_text(text)
+    code = main(["sequence", str(bad), "--out", str(tmp_path / "o"), "--controllers", str(controllers)])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+    return code, err, text.splitlines()
+
+
+def _line_of(lines, needle, after=0):
+    return next(i for i, ln in enumerate(lines, 1) if i > after and needle in ln)
+
+
+@pytest.mark.parametrize("edit, needle, message", [
+    # a position controller in the force phases
+    (lambda s: s.replace("ipmc2-force-pid.yaml", "ipmc2-position-pid.yaml"), "ipmc2-position-pid.yaml\n",
+     "is a position controller"),
+    # a controller of another finger's plant
+    (lambda s: s.replace("ipmc1-position-pid.yaml", "ipmc3-position-pid.yaml"), "ipmc3-position-pid.yaml",
+     "not finger1's position plant ipmc1-position"),
+    # the MPC's QP bounds the voltage to its spec's limits
+    (lambda s: s.replace("ipmc3-position-pid.yaml", "ipmc3-position-mpc.yaml").replace("min: -3 V, max: 3 V",
+                                                                                       "min: -2.5 V, max: 2.5 V"),
+     "ipmc3-position-mpc.yaml", "must be the same"),
+])
+def test_a_controller_that_does_not_fit_its_finger_or_loop_is_a_located_error(tmp_path, capsys, edit, needle, message):
+    code, err, lines = _bad(tmp_path, capsys, edit)
+    line = next(i for i, ln in enumerate(lines, 1) if needle.rstrip("\n") in ln and
+                (not needle.endswith("\n") or "force_spec" in ln))
+    assert code == 2 and message in err and f"bad.yaml:{line}:" in err, err
+
+
+def test_a_spec_without_a_committed_certificate_is_a_located_error(tmp_path, capsys):
+    empty = tmp_path / "controllers"
+    empty.mkdir()
+    code, err, lines = _bad(tmp_path, capsys, lambda s: s, controllers=empty)
+    assert code == 2 and "no committed controller" in err and f"bad.yaml:{_line_of(lines, 'position_spec')}:" in err
+
+
+def test_a_failed_certificate_is_a_located_error(tmp_path, capsys):
+    locks = tmp_path / "controllers"
+    locks.mkdir()
+    for p in (ROOT / "controllers").glob("ipmc*-p*.json"):
+        (locks / p.name).write_text(p.read_text())
+    for p in (ROOT / "controllers").glob("ipmc*-force-pid.json"):
+        cert = json.loads(p.read_text())
+        if p.name == "ipmc2-force-pid.json":  # as a lock of a design that fails its spec records it
+            cert["verdict"], cert["passed"] = "fail", False
+        (locks / p.name).write_text(json.dumps(cert))
+    code, err, lines = _bad(tmp_path, capsys, lambda s: s, controllers=locks)
+    finger2 = _line_of(lines, "name: finger2")
+    assert code == 2 and "fails its spec" in err and f"bad.yaml:{_line_of(lines, 'force_spec', finger2)}:" in err, err
+
+
+def test_approach_ramp_must_end_before_the_grasp(tmp_path, capsys):
+    code, err, _ = _bad(tmp_path, capsys, lambda s: s.replace("  approach_to:", "  approach_ramp: 11 s\n  approach_to:"))
+    assert code == 2 and "approach_ramp" in err and "bad.yaml:" in err
