@@ -489,7 +489,8 @@ def cmd_sequence(args) -> int:
                       f"{_fmt(m.get('hold_error_max'))} {fr['position_unit']}, holding {_fmt(m.get('u_hold_V'))} V, release settling "
                       f"{_fmt(m['release']['settling_time_s'])} s, |u| <= {u_abs:.3g} V")
                 continue
-            print(f"  {fr['name']}: contact at {_fmt(m['contact_time_s'])} s, touch settling "
+            print(f"  {fr['name']} (position {fr.get('position_family', '-')}, force {fr.get('force_family', '-')}): "
+                  f"contact at {_fmt(m['contact_time_s'])} s, touch settling "
                   f"{_fmt(m.get('touch', {}).get('settling_time_s'))} s, grasp settling "
                   f"{_fmt(m['grasp']['settling_time_s'])} s, release settling {_fmt(m['release']['settling_time_s'])} s,"
                   f" largest switch jump {jumps:.3g} V, |u| <= {u_abs:.3g} V")

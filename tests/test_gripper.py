@@ -164,3 +164,53 @@ def test_a_failed_certificate_is_a_located_error(tmp_path, capsys):
 def test_approach_ramp_must_end_before_the_grasp(tmp_path, capsys):
     code, err, _ = _bad(tmp_path, capsys, lambda s: s.replace("  approach_to:", "  approach_ramp: 11 s\n  approach_to:"))
     assert code == 2 and "approach_ramp" in err and "bad.yaml:" in err
+
+
+def _delayed_spec(tmp_path, stem):
+    """specs/<stem>.yaml with one sample of computation delay, and a lock for it (the committed design, its
+    record of the delay and of the new spec's hash): a controller computed on a rig with that delay."""
+    from synth.spec.load import load_problem
+    spec = tmp_path / "specs" / f"{stem}-cd1.yaml"
+    spec.parent.mkdir(exist_ok=True)
+    spec.write_text((ROOT / "specs" / f"{stem}.yaml").read_text().replace("\nactuator:", "\ncomputation_delay: 1 sample\nactuator:", 1))
+    cert = json.loads((ROOT / "controllers" / f"{stem}.json").read_text())
+    cert["spec_sha256"], cert["computation_delay_samples"] = load_problem(spec).spec_sha256, 1
+    locks = tmp_path / "controllers"
+    locks.mkdir(exist_ok=True)
+    (locks / f"{stem}-cd1.json").write_text(json.dumps(cert))
+    for p in (ROOT / "controllers").glob("ipmc*.json"):
+        if not (locks / p.name).exists():
+            (locks / p.name).write_text(p.read_text())
+    return spec, locks
+
+
+def test_a_finger_whose_two_specs_declare_different_computation_delays_is_a_located_error(tmp_path, capsys):
+    spec, locks = _delayed_spec(tmp_path, "ipmc1-force-pid")
+    code, err, lines = _bad(tmp_path, capsys, lambda s: s.replace(str(ROOT / "specs/ipmc1-force-pid.yaml"), str(spec)),
+                            controllers=locks)
+    assert code == 2 and "computation delay of 1 samples" in err and "one delay" in err
+    assert f"bad.yaml:{_line_of(lines, 'force_spec')}:" in err
+
+
+def test_the_specs_computation_delay_is_in_the_sequences_loop(tmp_path):
+    """Both specs of a finger declare one sample: the strip receives u_{k-1} in either mode (the CSV's free
+    deflection is the plant file's model driven by u two samples back: one of the model, one of the rig)."""
+    specs = {loop: _delayed_spec(tmp_path, f"ipmc1-{loop}-pid") for loop in ("position", "force")}
+    text = SEQ.read_text().replace("specs/ipmc1-position-pid.yaml", str(specs["position"][0])) \
+        .replace("specs/ipmc1-force-pid.yaml", str(specs["force"][0]))
+    lines = text.splitlines()
+    k2 = _line_of(lines, "name: finger2")
+    k_act = _line_of(lines, "actuator:")
+    seq = tmp_path / "delayed.yaml"
+    seq.write_text("\n".join(lines[:k2 - 1] + lines[k_act - 1:]) + "\n")  # finger1 alone
+    code = main(["sequence", str(seq), "--out", str(tmp_path / "o"), "--controllers", str(tmp_path / "controllers")])
+    cert = json.loads((tmp_path / "o" / "delayed" / "sequence.json").read_text())
+    assert code in (0, 1) and [f["computation_delay_samples"] for f in cert["fingers"]] == [1]
+    f = cert["fingers"][0]
+    assert f["position_plant_model"]["den"] == load_plant("ipmc1-position").den.tolist()  # the strip, no rig delay
+    d = np.genfromtxt(tmp_path / "o" / "delayed" / "finger1.csv", delimiter=",", names=True)
+    gp = load_plant("ipmc1-position")
+    free = lfilter(gp.num, gp.den, np.concatenate([[0.0, 0.0], d["u"][:-2]]))
+    assert np.allclose(free, d["free_deflection"], atol=1e-7)
+    sw = np.flatnonzero(np.diff(d["mode"]) != 0) + 1
+    assert len(sw) == 2 and np.all(np.abs(d["u"][sw] - d["u"][sw - 1]) <= 0.05)
