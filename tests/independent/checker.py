@@ -57,6 +57,13 @@ Requirements and metrics (README definitions, re-derived here)
   A gain set's ``gain_interval`` (the open interval of stable plant-gain factors) is re-derived by
   bisection on the closed-loop roots, and rounding members of a ``zpk`` plant are redrawn from its
   printed poles, zeros and gain (:mod:`uncertainty_sets`).
+* Amplitude checks (``amplitude.py``): the spec's ``amplitude_checks`` re-read, the source scenario chosen, the
+  linear range (the design's linear law without limits; an MPC's unconstrained law) and the reach scale
+  re-derived; each rung (``<source>~linear``, ``<source>~<c>x-linear``, per member ``@<plant>``) is a scenario
+  of its own, simulated here with the true limits and the design's own law (an MPC's QP replayed against
+  synth's CSV as for the other scenarios), compared and counted in the verdict like any other; its
+  ``metrics.amplitude`` compared at RTOL/ATOL; a missing or extra rung is a problem.  The recorded worst
+  uncertainty member's verdict and slack count its rungs too; an MPC's rho record is of the spec's scenarios.
 * Non-finite numbers are the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON is checked).
 
 Verdict and excuses
@@ -139,6 +146,11 @@ _US_SPEC = importlib.util.spec_from_file_location("_independent_uncertainty_sets
                                                   Path(__file__).with_name("uncertainty_sets.py"))
 uncertainty_sets = importlib.util.module_from_spec(_US_SPEC)
 _US_SPEC.loader.exec_module(uncertainty_sets)
+# the amplitude checks (the source's steps at the linear range and scaled up): the sibling module, loaded the same way
+_AMP_SPEC = importlib.util.spec_from_file_location("_independent_amplitude", Path(__file__).with_name("amplitude.py"))
+amplitude = importlib.util.module_from_spec(_AMP_SPEC)
+_AMP_SPEC.loader.exec_module(amplitude)
+amplitude._CHECKER = sys.modules[__name__]  # its loop simulator, step metrics and scenario type are the checker's
 
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
@@ -2034,6 +2046,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
         cx.close("controller", "Ts", Ts, cert["controller"]["Ts"], rtol=1e-12, atol=0.0)
     spec = read_spec(spec_file, nominal.output_unit, Ts)
     rig.augment(cx, spec, spec_file, cert, Ts, nominal.output_unit)
+    amplitude.read(cx, spec, spec_file)  # spec.amplitude: the source scenario and multiples, or None
     for k in spec.unknown:
         cx.problem("spec", f"requirement key {k} is unknown to the checker (cannot verify it)")
     # the spec's plants must be the certificate's named plants, in order
@@ -2077,7 +2090,8 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     is_mpc = c.get("type") == "mpc"
     law = None
     if is_mpc:
-        law = _mpc_setup(cx, c, spec, nominal, ctrl, Ts, ver.get("scenarios") or [])
+        # the rho record is of the spec's scenarios (the design's runs), not of its amplitude checks
+        law = _mpc_setup(cx, c, spec, nominal, ctrl, Ts, amplitude.spec_entries(ver.get("scenarios") or []))
     traj = None
     member_pass = {}
     all_ok = True
@@ -2086,16 +2100,18 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     unexcused: list = []
     for mi, pm in enumerate(models):
         sc_pass = True
-        for sc in spec.scenarios:
+        # the spec's scenarios, then this member's amplitude checks (amplitude.py), judged the same way
+        for sc in spec.scenarios + amplitude.rungs(spec, pm, ctrl, law, cert_scen, multi):
             nm = f"{sc.name}@{pm.name}" if multi else sc.name
             expected_names.append(nm)
             cs = cert_scen.get(nm)
             if cs is None:
-                cx.problem(nm, "scenario missing from the certificate")
+                cx.problem(nm, "scenario missing from the certificate" + amplitude.what(sc))
                 all_ok = False
                 continue
             if cs.get("plant") is not None and cs.get("plant") != pm.name:
                 cx.fail(nm, "scenario plant", pm.name, cs.get("plant"))
+            amplitude.check_meta(cx, nm, sc, cs)
             sc = rig.loaded(sc, pm)  # a load at the plant's input: G0 l added to the output disturbance
             if is_mpc:
                 if law is None:
@@ -2119,7 +2135,7 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
                             unexcused)
         member_pass[pm.name] = sc_pass and fr_ok
         all_ok = all_ok and sc_pass and fr_ok
-    extra = sorted(set(cert_scen) - set(expected_names))
+    extra = amplitude.unexpected(cx, sorted(set(cert_scen) - set(expected_names)), spec, cert_scen)
     if extra:
         cx.problem("scenarios", f"certificate has scenarios the spec does not define: {extra}")
     if multi and member_freq:
@@ -3947,7 +3963,7 @@ def _reverify_member(cx: _Ctx, where: str, wm: dict, spec: SpecData, nominal: Pl
     rel = []
     fails = []
     fail_vals = {}
-    for sc in spec.scenarios:
+    for sc in spec.scenarios + amplitude.rungs(spec, pm, ctrl):  # a member's verdict counts its amplitude checks
         sc = rig.loaded(sc, pm)
         y, u, uc = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max)
         vals = _scenario_values(sc, spec, y, u, uc, pm.Ts)
