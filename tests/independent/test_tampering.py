@@ -829,8 +829,10 @@ def _with_peaks(weight=None) -> dict:
     w = UnmodelledDynamics(*weight) if weight else None
     fr = cert["verification"]["frequency"]
     fr.update(loop_peaks(p.num, p.den, c["num"], c["den"], p.Ts, w, p.band_hz[1]).to_dict())
-    fr["sensitivity_disk_gain_range"] = fr.pop("disk_gain_margin")
-    fr["sensitivity_disk_phase_margin_deg"] = fr.pop("disk_phase_margin_deg")
+    for old, new in (("disk_gain_margin", "sensitivity_disk_gain_range"),
+                     ("disk_phase_margin_deg", "sensitivity_disk_phase_margin_deg")):
+        if old in fr:  # a lock written before the Ms-derived pair was renamed (format 2 locks have the new names)
+            fr[new] = fr.pop(old)
     return cert
 
 
