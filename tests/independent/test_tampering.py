@@ -898,3 +898,94 @@ def test_changed_measurement_filter_time(tmp_path, filtered_cert, edit):
     want = ("T_f (spec measurement_filter.time_constant)" if edit == "T_f scaled"
             else "the spec asks for measurement_filter")
     assert want in msg, msg
+
+
+# amplitude checks (amplitude.py): the source's steps at the design's linear range and scaled up, re-derived
+# ------------------------------------------------------------------------------------------------
+AMP = "ipmc3-position-pid-1mm"   # small and fast; its rungs' scales all differ (two capped by the reach scale)
+AMP_SOURCE = "step-1mm"
+
+
+def _rung(cert: dict, suffix: str) -> dict:
+    return next(s for s in cert["verification"]["scenarios"] if s["name"] == f"{AMP_SOURCE}~{suffix}")
+
+
+def test_amplitude_checks_of_the_untampered_lock_are_re_derived(tmp_path):
+    """The faithful lock passes, and its rungs' scales were compared (not skipped)."""
+    from .checker import DIFFS
+    check_certificate(_write(tmp_path, AMP, _cert(AMP)))
+    assert {"amplitude scale", "amplitude linear_range_scale", "amplitude reach_scale"} <= set(DIFFS)
+
+
+def test_amplitude_rung_overshoot_altered(tmp_path):
+    """A rung's overshoot requirement value (slack along) is not the re-simulated one."""
+    cert = _cert(AMP)
+    rq = next(r for r in _rung(cert, "2x-linear")["requirements"] if r["name"] == "overshoot")
+    rq["value"] *= 1.1
+    rq["slack"] = rq["limit"] - rq["value"]
+    msg = _fails(_write(tmp_path, AMP, cert))
+    assert f"[{AMP_SOURCE}~2x-linear step 0] overshoot value: checker" in msg, msg
+    assert msg.startswith("1 disagreement(s)"), msg
+
+
+def test_amplitude_rung_scale_altered(tmp_path):
+    """The linear rung's stated scale moved by 10 %: caught as the scale; the rung is run at the checker's own."""
+    cert = _cert(AMP)
+    _rung(cert, "linear")["metrics"]["amplitude"]["scale"] *= 0.9
+    msg = _fails(_write(tmp_path, AMP, cert))
+    assert f"[{AMP_SOURCE}~linear] metrics.amplitude.scale: checker" in msg, msg
+    assert msg.startswith("1 disagreement(s)"), msg
+
+
+def test_amplitude_rung_removed(tmp_path):
+    cert = _cert(AMP)
+    cert["verification"]["scenarios"].remove(_rung(cert, "4x-linear"))
+    msg = _fails(_write(tmp_path, AMP, cert))
+    assert (f"[{AMP_SOURCE}~4x-linear] scenario missing from the certificate (an amplitude check of "
+            f"'{AMP_SOURCE}': 4 x the linear range") in msg, msg
+
+
+def test_amplitude_rung_added(tmp_path):
+    """A rung at a multiple the spec does not list is an unexpected scenario, named as an amplitude check."""
+    cert = _cert(AMP)
+    extra = copy.deepcopy(_rung(cert, "4x-linear"))
+    extra["name"] = f"{AMP_SOURCE}~8x-linear"
+    extra["metrics"]["amplitude"]["multiple"] = 8.0
+    cert["verification"]["scenarios"].append(extra)
+    msg = _fails(_write(tmp_path, AMP, cert))
+    assert f"certificate has amplitude checks the spec does not ask for: ['{AMP_SOURCE}~8x-linear']" in msg, msg
+    assert "the spec does not define" not in msg, msg
+
+
+def test_amplitude_checks_turned_off_in_the_spec(tmp_path):
+    """A spec with the checks off (and its reason) asks for no rung: the lock's four are reported with why."""
+    import hashlib
+    text = (ROOT / "specs" / f"{AMP}.yaml").read_text(encoding="utf-8")
+    assert "amplitude_checks" not in text
+    spec = tmp_path / f"{AMP}.yaml"
+    spec.write_text(text + "\namplitude_checks: {check: false, reason: a test of the checker's rung set}\n",
+                    encoding="utf-8")
+    cert = _cert(AMP)
+    cert["spec_sha256"] = hashlib.sha256(spec.read_bytes()).hexdigest()
+    msg = _fails(_write(tmp_path, AMP, cert), spec_path=spec)
+    assert "certificate has amplitude checks the spec does not ask for" in msg and "check is false" in msg, msg
+    assert msg.startswith("1 disagreement(s)"), msg
+
+
+def test_amplitude_rung_failures_count_in_the_verdict(tmp_path):
+    """The source's scenario block tightens undershoot to 24 %: the source (22.7 %) still meets it, every rung
+    (25.0 %) fails it, so the verdict the checker derives is fail, not the lock's infeasible_as_expected."""
+    import hashlib
+    text = (ROOT / "specs" / f"{AMP}.yaml").read_text(encoding="utf-8")
+    old = "    reference: [{at: 1 s, value: 1 mm}]\n"
+    assert text.count(old) == 1
+    spec = tmp_path / f"{AMP}.yaml"
+    spec.write_text(text.replace(old, old + "    requirements: {undershoot_max: 24 %}\n"), encoding="utf-8")
+    cert = _cert(AMP)
+    cert["spec_sha256"] = hashlib.sha256(spec.read_bytes()).hexdigest()
+    msg = _fails(_write(tmp_path, AMP, cert), spec_path=spec)
+    for rung in ("linear", "1.2x-linear", "2x-linear", "4x-linear"):
+        assert f"[{AMP_SOURCE}~{rung} step 0] undershoot passed" in msg, msg
+        assert f"[{AMP_SOURCE}~{rung}] scenario passed: checker False" in msg, msg
+    assert f"[{AMP_SOURCE} step 0] undershoot passed" not in msg, msg
+    assert "verdict: checker 'fail' vs certificate 'infeasible_as_expected'" in msg, msg
