@@ -60,12 +60,37 @@ def _ck():
 # the spec's ladder
 # ------------------------------------------------------------------------------------------------
 def derived_name(source: str, multiple) -> str:
-    """``<source>~linear`` (``multiple`` None) or ``<source>~<multiple:g>x-linear``."""
+    """A rung's scenario name.
+
+    Parameters
+    ----------
+    source : str
+        The source scenario's name.
+    multiple : float or None
+        The rung's multiple of the linear range; None for the linear rung.
+
+    Returns
+    -------
+    str
+        ``<source>~linear`` or ``<source>~<multiple:g>x-linear``.
+    """
     return f"{source}~linear" if multiple is None else f"{source}~{multiple:g}x-linear"
 
 
 def choose_source(scenarios) -> str | None:
-    """The judged scenario with the largest |step| (first in spec order on a tie), or None."""
+    """The source scenario of the ladder.
+
+    Parameters
+    ----------
+    scenarios : list of ScenarioSpec
+        The spec's scenarios in spec order (limits resolved, steps cut at load events).
+
+    Returns
+    -------
+    str or None
+        The name of the scenario with the largest |step| among those whose steps are judged by a step
+        requirement (the first in spec order on a tie); None when no scenario qualifies.
+    """
     best, size = None, 0.0
     for sc in scenarios:
         if not (sc.step_metrics and any(sc.limits.get(k) is not None for k in STEP_LIMITS)):
@@ -77,8 +102,18 @@ def choose_source(scenarios) -> str | None:
 
 
 def read(cx, spec, spec_file) -> None:
-    """Read the spec's ``amplitude_checks`` into ``spec.amplitude``: {source, multiples} or None, with ``why`` (the
-    reason there is no ladder) in ``spec.amplitude_why``."""
+    """Read the spec's ``amplitude_checks`` and choose the source.
+
+    Parameters
+    ----------
+    cx : checker context
+        Receives a problem for an entry the checker cannot read or verify.
+    spec : SpecData
+        The spec as the checker read it; gets ``amplitude`` ({"source", "multiples"} or None: no ladder) and
+        ``amplitude_why`` (why there is none, for the messages).
+    spec_file : Path
+        The spec file.
+    """
     doc = _ck().load_yaml(spec_file) or {}
     amp = doc.get("amplitude_checks")
     amp = {} if amp is None else amp
@@ -117,8 +152,21 @@ def read(cx, spec, spec_file) -> None:
 # scales
 # ------------------------------------------------------------------------------------------------
 def linear_range_scale(u_cmd, u_min: float, u_max: float) -> float:
-    """Largest s > 0 with u_min <= s u_k <= u_max for every sample (inf: u stays 0; 0: a sample not finite, or the
-    range excludes the sign a sample needs)."""
+    """The design's linear range.
+
+    Parameters
+    ----------
+    u_cmd : sequence of float
+        Commanded voltage of the linear run, V.
+    u_min, u_max : float
+        Actuator limits, V.
+
+    Returns
+    -------
+    float
+        The largest s > 0 with u_min <= s u_k <= u_max for every sample; inf when u stays 0; 0 when a
+        sample is not finite (a diverging loop) or the range excludes the sign a sample needs.
+    """
     s = math.inf
     for v in u_cmd:
         if not math.isfinite(v):
@@ -131,7 +179,22 @@ def linear_range_scale(u_cmd, u_min: float, u_max: float) -> float:
 
 
 def reach_scale(K: float, r, d, u_min: float, u_max: float) -> float:
-    """Largest s at which every level s (r_k - d_k) lies within K (centre +/- 0.95 half range) (inf: K inf or 0)."""
+    """The largest scale of a profile whose levels need at most :data:`REACH_FRACTION` of the voltage range.
+
+    Parameters
+    ----------
+    K : float
+        The plant's DC gain, output unit per V (inf: integrating).
+    r, d : sequence of float
+        Reference and output disturbance of the source, output unit.
+    u_min, u_max : float
+        Actuator limits, V.
+
+    Returns
+    -------
+    float
+        The largest s with every s (r_k - d_k) within K (centre +/- 0.95 half range); inf for K infinite or 0.
+    """
     if not math.isfinite(K) or K == 0.0:
         return math.inf
     mid, half = 0.5 * (u_min + u_max), 0.5 * (u_max - u_min) * REACH_FRACTION
@@ -172,9 +235,7 @@ def _stated_scale(cert_scen, nm: str):
 
 
 def rungs(spec, pm, ctrl, law=None, cert_scen=None, multi: bool = False) -> list:
-    """The amplitude checks of ``spec`` on plant ``pm`` as the checker's ScenarioSpec objects (none without a
-    ladder), linear rung first; each carries ``amplitude``: source, multiple (None: linear), scale,
-    linear_range_scale, reach_scale (the checker's).
+    """The amplitude checks of a spec on one plant, as scenarios of the checker.
 
     A rung is run at the scale the certificate states for it (``cert_scen``: name -> scenario entry, named
     ``<rung>@<plant>`` when ``multi``) when that agrees with the checker's within RTOL/ATOL, else at the
@@ -182,6 +243,27 @@ def rungs(spec, pm, ctrl, law=None, cert_scen=None, multi: bool = False) -> list
     observer), which the profile would carry into quantities compared far more tightly than the scale
     itself (an MPC's CSV reference, per ulp), while a scale outside the tolerance is reported by
     :func:`check_meta` and its rung then also disagrees in its metrics.
+
+    Parameters
+    ----------
+    spec : SpecData
+        The spec, after :func:`read`.
+    pm : PlantModel
+        The member plant (its own DC gain and linear run).
+    ctrl : Controller
+        The certificate's realisation (the loop the rungs run with; PID/LQR: also the linear law).
+    law : MPCLaw, optional
+        An MPC's rebuilt QP law: its unconstrained law is the linear run's.
+    cert_scen : dict, optional
+        The certificate's scenario entries by name (the stated scales).
+    multi : bool
+        Whether the certificate names scenarios ``<name>@<plant>``.
+
+    Returns
+    -------
+    list of ScenarioSpec
+        Linear rung first, then one per multiple; none without a ladder.  Each carries ``amplitude``:
+        source, multiple (None: linear), scale, linear_range_scale, reach_scale (the checker's).
     """
     ck = _ck()
     lad = getattr(spec, "amplitude", None)
@@ -223,7 +305,18 @@ def what(sc) -> str:
 
 
 def check_meta(cx, nm: str, sc, cs: dict) -> None:
-    """``metrics.amplitude`` of one certificate scenario: a rung's must be the checker's; a spec scenario has none."""
+    """Compare ``metrics.amplitude`` of one certificate scenario.
+
+    Parameters
+    ----------
+    cx : checker context
+    nm : str
+        The scenario's name in the certificate.
+    sc : ScenarioSpec
+        The checker's scenario (a rung carries ``amplitude``; a spec scenario none, and must have none).
+    cs : dict
+        The certificate's entry.
+    """
     mine = getattr(sc, "amplitude", None)
     theirs = (cs.get("metrics") or {}).get("amplitude")
     if mine is None:
@@ -246,12 +339,39 @@ def check_meta(cx, nm: str, sc, cs: dict) -> None:
 
 
 def spec_entries(entries: list) -> list:
-    """The certificate's scenario entries that are no amplitude check (by name or ``metrics.amplitude``)."""
+    """The certificate's scenario entries that are no amplitude check.
+
+    Parameters
+    ----------
+    entries : list of dict
+        ``verification.scenarios`` of a certificate.
+
+    Returns
+    -------
+    list of dict
+        Those neither named as a rung nor carrying ``metrics.amplitude``.
+    """
     return [e for e in entries if not (_RUNG.search(str(e.get("name"))) or "amplitude" in (e.get("metrics") or {}))]
 
 
 def unexpected(cx, extra: list, spec, cert_scen: dict) -> list:
-    """Report the certificate's scenarios that look like amplitude checks but are not expected; return the others."""
+    """Report unexpected scenarios that are amplitude checks, saying why none (or other ones) are expected.
+
+    Parameters
+    ----------
+    cx : checker context
+    extra : list of str
+        The certificate's scenario names the checker did not expect.
+    spec : SpecData
+        The spec, after :func:`read`.
+    cert_scen : dict
+        The certificate's scenario entries by name.
+
+    Returns
+    -------
+    list of str
+        The other unexpected names (reported by the caller as scenarios the spec does not define).
+    """
     amp = [n for n in extra if not spec_entries([dict(cert_scen.get(n) or {}, name=n)])]
     if amp:
         why = getattr(spec, "amplitude_why", "") or "they are not among the expected rungs"

@@ -2802,6 +2802,8 @@ def _sensitivity(cx: _Ctx, nm: str, pm: PlantModel, ctrl: Controller, sc: Scenar
     is compared at the tight default; above 1e-9 a note says so (a tight mismatch there may then be
     rounding, not a wrong certificate).  Returns the relative spread, None for unsaturated scenarios.
     """
+    if getattr(sc, "amplitude", None) is not None:
+        return None  # an amplitude check: its source's loop at another size (diagnostic only, saved for time)
     if not any((uu <= spec.u_min or uu >= spec.u_max) for uu in u):
         return None
     y1, _, _ = simulate_loop(pm, ctrl, sc.r, sc.d, sc.noise, spec.u_min, spec.u_max,
@@ -2826,6 +2828,8 @@ def _stepinfo_cross_check(cx: _Ctx, nm: str, sc: ScenarioSpec, spec: SpecData, p
     to within one sample Ts; overshoot and undershoot come from the same samples and agree to RTOL.
     The spec's band is passed as SettlingTimeThreshold (python-control defaults to 2 %).
     """
+    if getattr(sc, "amplitude", None) is not None:
+        return  # an amplitude check: a linear step's percentages do not depend on its size (its source's are checked)
     import control
     if not sc.step_metrics or not sc.windows or any(v != 0 for v in sc.d) or any(v != 0 for v in sc.noise):
         return
