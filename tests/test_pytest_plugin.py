@@ -4,6 +4,7 @@ The plugin is the installed package's pytest11 entry point; it runs here in a py
 inside a project directory outside this repository (its own pyproject.toml, specs/, controllers/).
 """
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -73,7 +74,7 @@ def test_what_broke_is_named_a_tightened_spec_a_lock_that_fails_and_an_invalid_s
     assert b and all("spec changed since the lock was written: recompile" in ln or "finger3b.yaml::" in ln
                      for ln in b), out
     assert "spec changed since the lock was written: recompile" in out
-    assert "step-0.3mm step 0: rise_time: rise_time = 3.04" in out and "limit <= 2.5 s" in out, out
+    assert re.search(r"step-0\.3mm step 0: rise_time: rise_time = [\d.]+ s, limit <= 2\.5 s", out), out
     broken = [ln for ln in fails if "broken.yaml" in ln]
     assert len(broken) == 1 and "broken.yaml:2:1" in out and "did you mean 'controller'" in out, out
     assert "error" not in out.splitlines()[-1], out  # failed items, not a collection error

@@ -26,6 +26,11 @@ ROOT = Path(__file__).resolve().parents[2]
 PID, LQR = "specs/ipmc3-position-pid.yaml", "specs/ipmc3-position-lqr.yaml"
 STEM = {PID: "ipmc3_position_pid", LQR: "ipmc3_position_lqr"}
 
+
+def _scenarios(spec: str) -> int:
+    """How many scenarios the spec's lock verifies (its own and the amplitude checks): each is replayed."""
+    return len(json.loads((ROOT / "controllers" / f"{Path(spec).stem}.json").read_text())["verification"]["scenarios"])
+
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
                                 reason="the C export is built with cc and make")
 
@@ -45,8 +50,9 @@ def exported(tmp_path_factory):
                 with contextlib.redirect_stdout(io.StringIO()) as printed:
                     assert main(argv) == 0, f"synth {' '.join(argv)}"
                 lines = [x for x in printed.getvalue().splitlines() if x.startswith("  replay ")]
-                assert len(lines) == 5 and all(re.search(r"max \|du\| \S+ V over \d+ steps; step [\d.]+ ns median, "
-                                                         r"[\d.]+ ns p99, [\d.]+ ns max$", x) for x in lines), lines
+                assert len(lines) == _scenarios(spec) and all(
+                    re.search(r"max \|du\| \S+ V over \d+ steps; step [\d.]+ ns median, [\d.]+ ns p99, [\d.]+ ns max$", x)
+                    for x in lines), lines
                 out[spec, real] = d / STEM[spec]
                 out[spec, real, "printed"] = printed.getvalue()
             assert main(["verify", spec, "--out", str(base / "csv")]) == 0
@@ -57,7 +63,7 @@ def exported(tmp_path_factory):
 @pytest.mark.parametrize("spec", [PID, LQR])
 def test_double_and_float_builds_replay_the_verified_run(exported, spec):
     csvs = exported[spec, "csv"]
-    assert len(csvs) == 5
+    assert len(csvs) == _scenarios(spec) == 9  # five scenarios and four amplitude checks
     d = exported[spec, "double"]
     subprocess.run(["make", "-s", "-C", str(d)], check=True)  # the default target: the library
     assert (d / f"lib{STEM[spec]}.a").is_file()
@@ -289,7 +295,7 @@ def mpc_exported(tmp_path_factory):
             assert main(argv) == 0, f"synth {' '.join(argv)}"
         assert main(["verify", MPC, "--out", str(base / "csv")]) == 0
     lines = [x for x in printed.getvalue().splitlines() if x.startswith("  replay ")]
-    assert len(lines) == 5 and all(re.search(r"max \|du\| \S+ V over \d+ steps; step [\d.]+ ns median", x)
+    assert len(lines) == _scenarios(MPC) and all(re.search(r"max \|du\| \S+ V over \d+ steps; step [\d.]+ ns median", x)
                                    for x in lines), printed.getvalue()
     return {"dir": base / "double" / MS, "csv": sorted((base / "csv" / Path(MPC).stem).glob("*.csv")),
             "printed": printed.getvalue(), "lock": json.loads((ROOT / "controllers" / f"{Path(MPC).stem}.json").read_text())}
@@ -297,7 +303,7 @@ def mpc_exported(tmp_path_factory):
 
 def test_mpc_export_replays_the_verified_run(mpc_exported, tmp_path):
     d, csvs, lock = mpc_exported["dir"], mpc_exported["csv"], mpc_exported["lock"]
-    assert len(csvs) == 5
+    assert len(csvs) == _scenarios(MPC)
     subprocess.run(["make", "-s", "-C", str(d)], check=True)  # the library: synth's wrapper and OSQP's code
     assert (d / f"lib{MS}.a").is_file()
     rep = replay(d, csvs)
@@ -313,7 +319,8 @@ def test_mpc_export_replays_the_verified_run(mpc_exported, tmp_path):
             (m["qp_solves"], m["qp_failures"], m["qp_iterations_max"])
         assert 0 < s["step_ns"]["median"] <= s["step_ns"]["p99"] <= s["step_ns"]["max"]
     qp = [s for s in rep["scenarios"] if s["qp"]["rows"]]
-    assert len(qp) == 2 and sum(s["qp"]["rows"] for s in qp) == 147
+    solved = [m["qp_solves"] for m in metrics.values() if m["qp_solves"]]
+    assert len(qp) == len(solved) >= 2 and sum(s["qp"]["rows"] for s in qp) == sum(solved)
     # OSQP's embedded code is the verified solver's arithmetic: far inside the bound derived from its tolerances
     assert max(s["qp"]["max_abs_du_V"] for s in qp) <= 1e-9 < min(s["qp"]["tolerance_max_V"] for s in qp) <= 1e-2
     # every sample written out: the QP rows are the lock's count, each with its tolerance
@@ -335,9 +342,12 @@ def test_mpc_files_api_and_provenance(mpc_exported):
     assert proto == [f"void   {MS}_init({MS}_state *s);",
                      f"void   {MS}_init_bumpless({MS}_state *s, double r, double y, double u);",
                      f"double {MS}_step({MS}_state *s, double r, double y);"]
+    ms = [sc["metrics"] for sc in lock["verification"]["scenarios"]]  # the lock's own counts, amplitude checks included
     for needle in (lock["spec"], lock["spec_sha256"], "verdict     pass", "family      mpc: horizon 50", "r, y in mm",
                    "NOT reentrant", f"one {MS} per", "duals included", "4000 iterations at most", "eps_abs 1e-06",
-                   "no adaptive rho, no polishing", "147 QP solves over the scenarios, at most 50 iterations, 0 fallbacks",
+                   "no adaptive rho, no polishing",
+                   f"{sum(m['qp_solves'] for m in ms)} QP solves over the scenarios, at most "
+                   f"{max(m['qp_iterations_max'] for m in ms)} iterations, 0 fallbacks",
                    f"{MS}_osqp_*", "Apache-2.0"):
         assert needle in h, needle
     mk = (d / "Makefile").read_text()
@@ -555,7 +565,7 @@ def test_filtered_pid_exports_and_replays_the_verified_run(tmp_path):
     assert "T_f 0.02" in h and "measurement filter stage 1, measurement filter output y_f" in h
     rep = replay_exported(src, d)
     assert rep["passed"] and rep["max_abs_du_V"] <= 1e-9, rep
-    assert [s["name"] for s in rep["scenarios"]] == ["step-noisy"]  # fed its noise column
+    assert [s["name"] for s in rep["scenarios"]][0] == "step-noisy"  # fed its noise column (then the amplitude checks)
     lib = _shared(d, tmp_path, S)
 
     class State(ctypes.Structure):
