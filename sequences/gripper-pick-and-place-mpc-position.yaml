@@ -4,8 +4,8 @@
 description: >-
   The pick-and-place of gripper-pick-and-place.yaml with each finger's committed position MPC
   (specs/ipmc<N>-position-mpc.yaml) in the approach and the retract. The force loops run the
-  committed force PIDs until force MPC specs are committed (then each finger's force_spec names
-  specs/ipmc<N>-force-mpc.yaml, one line per finger, and the file becomes the all-MPC sequence).
+  committed force PIDs: with the committed force MPCs (specs/ipmc<N>-force-mpc.yaml, one line per
+  finger) fingers 2 and 3 miss the touch phase's rise and settling (6.2 and 6.3 s against 2.5 s).
   Switches are bumpless for either family: the incoming controller starts at the state whose first
   output is the previous applied voltage.
 kind: gripper-sequence
@@ -13,17 +13,17 @@ fingers:   # per finger: its two models, and the spec of each loop whose committ
   - name: finger1
     plants: {position: ipmc1-position, force: ipmc1-force}
     position_spec: specs/ipmc1-position-mpc.yaml
-    force_spec: specs/ipmc1-force-pid.yaml   # specs/ipmc1-force-mpc.yaml once committed
+    force_spec: specs/ipmc1-force-pid.yaml   # specs/ipmc1-force-mpc.yaml: misses the touch phase
     object_at: 0.20 mm
   - name: finger2
     plants: {position: ipmc2-position, force: ipmc2-force}
     position_spec: specs/ipmc2-position-mpc.yaml
-    force_spec: specs/ipmc2-force-pid.yaml   # specs/ipmc2-force-mpc.yaml once committed
+    force_spec: specs/ipmc2-force-pid.yaml   # specs/ipmc2-force-mpc.yaml: misses the touch phase
     object_at: 0.20 mm
   - name: finger3
     plants: {position: ipmc3-position, force: ipmc3-force}
     position_spec: specs/ipmc3-position-mpc.yaml
-    force_spec: specs/ipmc3-force-pid.yaml   # specs/ipmc3-force-mpc.yaml once committed
+    force_spec: specs/ipmc3-force-pid.yaml   # specs/ipmc3-force-mpc.yaml: misses the touch phase
     object_at: 0.15 mm
 actuator: {min: -3 V, max: 3 V}
 phases:

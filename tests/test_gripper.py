@@ -75,7 +75,7 @@ def test_spec_given_to_sequence_says_what_to_run(tmp_path, capsys):
 
 
 # --- any family, per finger and per loop --------------------------------------------------------------------
-FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr-position.yaml",
+FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr.yaml",
                "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc-position.yaml"}
 
 
@@ -87,16 +87,18 @@ def family_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("fam", ["lqr", "mpc"])
-def test_a_sequence_of_position_lqrs_or_mpcs_passes_with_bumpless_switches(family_runs, fam):
+def test_the_all_lqr_sequence_and_position_mpcs_pass_with_bumpless_switches(family_runs, fam):
     code, certs = family_runs
     cert = certs[fam]
     assert code == 0 and cert["passed"], [(f["name"], [r["name"] for r in f["requirements"] if not r["passed"]])
                                           for f in cert["fingers"]]
     for i, f in enumerate(cert["fingers"], 1):
-        assert (f["position_family"], f["force_family"]) == (fam, "pid")
+        force = "lqr" if fam == "lqr" else "pid"  # every loop an LQR; the MPCs in the position loops
+        assert (f["position_family"], f["force_family"]) == (fam, force)
         assert f["position_controller"].endswith(f"ipmc{i}-position-{fam}.json")
+        assert f["force_controller"].endswith(f"ipmc{i}-force-{force}.json")
         sw = f["metrics"]["switches"]
-        assert [(s["from_family"], s["to_family"]) for s in sw] == [(fam, "pid"), ("pid", fam)]
+        assert [(s["from_family"], s["to_family"]) for s in sw] == [(fam, force), (force, fam)]
         # into the force PID (its integrator) and back into the LQR (integrator, observer) or the MPC (disturbance
         # estimate, plan): a linear law, unsaturated, takes over to rounding
         assert f["metrics"]["switch_jump_max_V"] < 1e-9
