@@ -1,29 +1,29 @@
-# The three-finger gripper's pick-and-place with position MPCs and force PIDs (Figs. 6-10 and 6-14).
+# The three-finger gripper's pick-and-place with the position MPCs and the force MPCs committed so far (Figs. 6-10
+# and 6-14): fingers 2 and 3 run every loop on an MPC, finger 1's force loop its PID.
 # Object surfaces at 0.20/0.20/0.15 mm keep the contact voltage low enough that 1 mN stays within +/-3 V
 # (finger 3: 0.918e-3 N/V, so 1 mN needs about 1.1 V above the contact voltage).
 description: >-
   The pick-and-place of gripper-pick-and-place.yaml with each finger's committed position MPC
-  (specs/ipmc<N>-position-mpc.yaml) in the approach and the retract. The force loops run the
-  committed force PIDs: with the committed force MPCs (specs/ipmc<N>-force-mpc.yaml, one line per
-  finger) fingers 2 and 3 miss the touch phase's rise and settling (6.2 and 6.3 s against 2.5 s).
-  Switches are bumpless for either family: the incoming controller starts at the state whose first
-  output is the previous applied voltage.
+  (specs/ipmc<N>-position-mpc.yaml) in the approach and the retract, and in touch, grasp, hold and
+  unload the force MPCs of fingers 2 and 3 (specs/ipmc<N>-force-mpc.yaml) and finger 1's force PID
+  (its force MPC is not committed yet: see the README). Switches are bumpless: the incoming
+  controller starts at the state whose first output is the previous applied voltage.
 kind: gripper-sequence
 fingers:   # per finger: its two models, and the spec of each loop whose committed controller it runs
   - name: finger1
     plants: {position: ipmc1-position, force: ipmc1-force}
     position_spec: specs/ipmc1-position-mpc.yaml
-    force_spec: specs/ipmc1-force-pid.yaml   # specs/ipmc1-force-mpc.yaml: misses the touch phase
+    force_spec: specs/ipmc1-force-pid.yaml   # specs/ipmc1-force-mpc.yaml once committed
     object_at: 0.20 mm
   - name: finger2
     plants: {position: ipmc2-position, force: ipmc2-force}
     position_spec: specs/ipmc2-position-mpc.yaml
-    force_spec: specs/ipmc2-force-pid.yaml   # specs/ipmc2-force-mpc.yaml: misses the touch phase
+    force_spec: specs/ipmc2-force-mpc.yaml
     object_at: 0.20 mm
   - name: finger3
     plants: {position: ipmc3-position, force: ipmc3-force}
     position_spec: specs/ipmc3-position-mpc.yaml
-    force_spec: specs/ipmc3-force-pid.yaml   # specs/ipmc3-force-mpc.yaml: misses the touch phase
+    force_spec: specs/ipmc3-force-mpc.yaml
     object_at: 0.15 mm
 actuator: {min: -3 V, max: 3 V}
 phases:

@@ -7,14 +7,18 @@ plant: ipmc3-force
 controller:
   family: mpc
   horizon: [25, 50]          # samples (0.1 s, 0.2 s); searched, as the position MPCs
-  weights: {q: 1e6, rho: [1e-6, 1e-1], sigma: [1e-4, 1]}   # output error; input deviation and move, searched.
-                             # q = 1e6 per N^2 is 1 per mN^2: the QP then has the numbers of the position MPCs
-                             # (q = 1 per mm^2 at 0.3 mm/V; here 1.2 mN/V), against which OSQP's absolute
-                             # tolerance 1e-6 of the law is set, and rho and sigma take the position specs'
-                             # ranges (rho's default box scales with K0^2 for q = 1, so 1e6 too small here)
-  disturbance_noise: [1e-12, 1e-4]   # how fast the observer tracks a disturbance, searched (as in README's
+  weights: {q: 1e8, rho: [1e-4, 10], sigma: [1e-2, 100]}   # output error; input deviation and move, searched.
+                             # q = 1e8 per N^2 is 100 per mN^2: the QP then has the numbers of the position MPCs
+                             # (q = 1 per mm^2 at 0.3 mm/V) times 100, against which OSQP's absolute tolerance 1e-6
+                             # of the law is set; rho and sigma take the position specs' ranges times 100 (the law
+                             # depends on rho/q and sigma/q; rho's default box scales with K0^2 for q = 1)
+                             # and the law's Q = q C'C + 1e-12 I: at q = 1e6 the 1e-12 is 1.2e-8 of q C'C in this
+                             # basis (|C| ~ 1e-5), more than the 1e-9 to which Q is rebuilt independently
+  disturbance_noise: [1e-8, 1e-4]   # how fast the observer tracks a disturbance, searched (as in README's
                              # motor-mpc): at the default 1e-6 the loop met PM 60 deg and |L| < 1 above 5 Hz only
-                             # with rho/q >= ~0.1, where the law's |1 - T(1)| rounds to 2.7e-5 % (limit 1e-6 %)
+                             # with rho/q >= ~0.1, where the law's |1 - T(1)| rounds to 2.7e-5 % (limit 1e-6 %);
+                             # below 1e-8 the designs estimated the disturbance so slowly (crossover near 0.06 Hz)
+                             # that an independent rebuild of their loop (PM, Mt, noise gain) differed by 1e-6
   solve_time_budget_ms: 1.0  # p99 of the per-sample controller time must stay under this (Ts = 4 ms)
 actuator: {min: -3 V, max: 3 V}
 requirements:

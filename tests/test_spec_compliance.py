@@ -31,7 +31,9 @@ LOCKS = {p.stem: json.loads(p.read_text()) for p in sorted((ROOT / "controllers"
 # one per family, a declared-infeasible one, a multi-plant one
 COMPILED = ["ipmc2-force-pid", "ipmc-position-ct-lqr", "ipmc3-position-mpc", "ipmc3-position-pid-1mm",
             "ipmc-force-shared-pid"]
-FINGER_SPECS = [f"ipmc{i}-{q}-{fam}" for i in (1, 2, 3) for q in ("position", "force") for fam in ("pid", "lqr", "mpc")]
+FINGER_SPECS = [f"ipmc{i}-{q}-{fam}" for i in (1, 2, 3) for q in ("position", "force") for fam in ("pid",)] + \
+    [f"ipmc{i}-position-{fam}" for i in (1, 2, 3) for fam in ("lqr", "mpc")] + \
+    [f"ipmc{i}-force-{fam}" for i in (2, 3) for fam in ("lqr", "mpc")]
 
 
 def test_every_spec_has_a_lock():
