@@ -201,6 +201,9 @@ def main(reps: int = 5, quick: bool = False) -> None:
     import reference_search
     t0 = time.time()
     results = {}
+    # the benchmark batch's committed files are what its generator writes (numbers to their last printed digit)
+    if bench_batch._make_batch().main(["--check"]) != 0:
+        raise SystemExit("benchmarks/batch/ is not what make_batch.py writes: run it and commit the files")
     if quick:
         results["reference"] = reference_search.run(["ipmc3-position-pid", "ipmc3-position-lqr"], evaluations=3000,
                                                     seeds=3, json_out=False, verbose=False)

@@ -47,14 +47,19 @@ def rows(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def built():
-    """What make_batch.py writes (computed once: the classical designs and their loops take seconds)."""
-    return MB.build()
+    """What make_batch.py writes for the two plants the tests below edit (the whole batch takes seconds more; its
+    files are checked against the generator by ``make bench``, ``benchmarks/run.py``)."""
+    return _built_for(["nmp-a0.5", "lags-n8"])
 
 
-def test_generated_files_are_current(built, monkeypatch):
-    assert len(built) == 2 * len(MB.PLANTS)
-    monkeypatch.setattr(MB, "build", lambda: built)
-    assert MB.main(["--check"]) == 0
+def _built_for(names) -> dict:
+    keep = [p for p in MB.PLANTS if p["name"] in names]
+    saved = MB.PLANTS
+    try:
+        MB.PLANTS = keep
+        return MB.build()
+    finally:
+        MB.PLANTS = saved
 
 
 def test_check_detects_a_stale_file(built, tmp_path, monkeypatch, capsys):

@@ -9,6 +9,7 @@ into temporary directories; the checker must accept those certificates and rejec
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import re
 import shutil
@@ -129,18 +130,37 @@ def test_changed_requirement_verdict(tmp_path):
 
 
 def _mpc_with_law():
+    """The MPC lock without its amplitude checks, for a spec copy that turns them off (:func:`_mpc_fails`): the law's
+    fields are what these tests tamper with, and the rungs' QP replays would only make each check slower."""
     cert = _cert(MPC)
     if "law" not in cert["controller"]:
         pytest.fail(f"controllers/{MPC}.json lacks law (controller['law']): there is no QP law whose rho could be "
                     "tampered with; this test runs once the law is in the certificate")
+    ver = cert["verification"]
+    ver["scenarios"] = [s for s in ver["scenarios"] if "amplitude" not in s["metrics"]]
+    text = _mpc_spec_text()
+    cert["spec_sha256"] = hashlib.sha256(text.encode()).hexdigest()
     return cert
+
+
+def _mpc_spec_text() -> str:
+    return (ROOT / "specs" / f"{MPC}.yaml").read_text() + (
+        "amplitude_checks: {check: false, reason: \"a copy for tampering with the QP law's fields\"}\n")
+
+
+def _mpc_fails(tmp_path: Path, cert: dict) -> str:
+    """The checker's findings on a tampered MPC certificate, against the spec copy without amplitude checks."""
+    spec = tmp_path / "spec" / f"{MPC}.yaml"
+    spec.parent.mkdir(exist_ok=True)
+    spec.write_bytes(_mpc_spec_text().encode())
+    return _fails(_write(tmp_path, MPC, cert), spec_path=spec)
 
 
 def test_changed_mpc_rho_in_law(tmp_path):
     cert = _mpc_with_law()
     law = cert["controller"]["law"]
     law["rho"] = law["rho"] * 10.0
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     assert "law.rho vs controller.rho" in msg, msg
     assert "unconstrained linear equivalent" in msg, msg
 
@@ -151,7 +171,7 @@ def test_changed_mpc_rho_consistently(tmp_path):
     base = copy.deepcopy(cert)
     cert["controller"]["law"]["rho"] = cert["controller"]["law"]["rho"] * 10.0
     cert["controller"]["rho"] = cert["controller"]["law"]["rho"]
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     assert "law.rho vs controller.rho" not in msg, msg
     assert "MPC u[" in msg or "unconstrained linear equivalent" in msg, msg
     assert base["controller"]["rho"] != cert["controller"]["rho"]
@@ -164,7 +184,7 @@ def test_mpc_law_that_is_not_the_embedded_one(tmp_path):
     del law["embedded"]
     law["solver"].update(polishing=True, adaptive_rho=True, adaptive_rho_interval=25)
     cert["controller"]["osqp_settings"] = dict(law["solver"])
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     for needle in ("law.embedded.form is None", "law.solver.polishing is True", "law.solver.adaptive_rho is True",
                    "law.embedded.snap_V is None", "law.embedded.rho is missing"):
         assert needle in msg, msg
@@ -187,14 +207,14 @@ def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path):
     other = min((e for e in rec["candidates"] if e["rho"] != rec["value"] and "qp_iterations_max" in e),
                 key=lambda e: (e["qp_iterations_max"], e.get("qp_iterations_total", 0)))["rho"]
     _set_osqp_rho(cert, other)
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     assert "law.solver.rho vs the rho its record's rule chooses" in msg, msg
 
 
 def test_mpc_osqp_rho_must_be_positive(tmp_path):
     cert = _mpc_with_law()
     _set_osqp_rho(cert, -cert["controller"]["law"]["solver"]["rho"])
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     assert "law.solver.rho is -" in msg and "must be a positive number" in msg, msg
 
 
@@ -204,7 +224,7 @@ def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path):
     rec = cert["controller"]["law"]["embedded"]["rho"]
     chosen = next(e for e in rec["candidates"] if e["rho"] == rec["value"])
     chosen["qp_iterations_max"] -= 25
-    msg = _fails(_write(tmp_path, MPC, cert))
+    msg = _mpc_fails(tmp_path, cert)
     assert "the chosen rho's qp_iterations_max vs the scenarios'" in msg, msg
 
 
