@@ -11,7 +11,10 @@ import pytest
 
 from .checker import DIFFS, certificate_files, check_certificate, diff_summary
 
-CERTS = certificate_files()
+# the MPC certificates (their QP replays take most of the checker's time) are checked by
+# test_certificates_mpc.py, a file of its own so that the two test processes share the work
+CERTS = [p for p in certificate_files() if "-mpc" not in p.stem]
+MPC_CERTS = [p for p in certificate_files() if "-mpc" in p.stem]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -23,7 +26,7 @@ def _summary(tmp_path_factory):
 
 
 def test_there_are_certificates():
-    assert CERTS, "no certificates in controllers/"
+    assert CERTS and len(CERTS) + len(MPC_CERTS) == len(certificate_files()), "no certificates in controllers/"
 
 
 @pytest.mark.parametrize("cert", CERTS, ids=[p.stem for p in CERTS])
