@@ -2,14 +2,34 @@
 
 The MPC half of test_certificates.py (see there), in a file of its own: ``make test`` runs the
 suite in two processes a file at a time, and these checks (the QP law replayed on every
-scenario) are the longest.
+scenario) are the longest. synth's per-scenario CSVs of every MPC lock (what the checker replays
+through its own law) come from one ``synth verify --out`` of all of them, as ``mpc_trajectories``
+would write them one by one.
 """
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
-from .checker import DIFFS, check_certificate
+from .checker import DIFFS, ROOT, check_certificate
 from .test_certificates import MPC_CERTS
+
+
+@pytest.fixture(scope="module")
+def trajectories(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("mpc-csv")
+    specs = [json.loads(p.read_text(encoding="utf-8"))["spec"] for p in MPC_CERTS]
+    exe = Path(sys.executable).parent / "synth"
+    cmd = ([str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]) + ["verify", *specs, "--out", str(out)]
+    env = {k: v for k, v in os.environ.items() if k != "SYNTH_PLANTS"}
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env=env, check=False)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    return out
 
 
 def test_there_are_mpc_certificates():
@@ -17,8 +37,10 @@ def test_there_are_mpc_certificates():
 
 
 @pytest.mark.parametrize("cert", MPC_CERTS, ids=[p.stem for p in MPC_CERTS])
-def test_certificate(cert):
-    report = check_certificate(cert)
+def test_certificate(cert, trajectories):
+    traj = trajectories / Path(json.loads(cert.read_text(encoding="utf-8"))["spec"]).stem
+    assert any(traj.glob("*.csv")), traj
+    report = check_certificate(cert, trajectory_dir=traj)
     assert report.ok
     for note in report.notes:
         print(f"{cert.name}: note: {note}")

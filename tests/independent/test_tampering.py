@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from .checker import ROOT, CertificateMismatch, check_certificate
+from .checker import ROOT, CertificateMismatch, check_certificate, mpc_trajectories
 
 PID = "ipmc1-position-pid"       # unsaturated PID: every metric reproduces to ~1e-12
 MPC = "ipmc1-position-mpc"
@@ -148,43 +148,57 @@ def _mpc_spec_text() -> str:
         "amplitude_checks: {check: false, reason: \"a copy for tampering with the QP law's fields\"}\n")
 
 
-def _mpc_fails(tmp_path: Path, cert: dict) -> str:
+@pytest.fixture(scope="module")
+def mpc_traj(tmp_path_factory) -> Path:
+    """synth's per-scenario CSVs of the untampered MPC lock (its copy without amplitude checks), written once by
+    ``synth verify --out`` for every test below: the checker replays synth's measurements through its own law,
+    so a tampered law disagrees with them whichever run wrote them."""
+    d = tmp_path_factory.mktemp("mpc-traj")
+    spec = d / "spec" / f"{MPC}.yaml"
+    spec.parent.mkdir()
+    spec.write_bytes(_mpc_spec_text().encode())
+    (d / "ctl").mkdir()
+    (d / "ctl" / f"{MPC}.json").write_text(json.dumps(_mpc_with_law()), encoding="utf-8")
+    return mpc_trajectories(str(spec), d / "traj", controllers=d / "ctl")
+
+
+def _mpc_fails(tmp_path: Path, cert: dict, traj: Path) -> str:
     """The checker's findings on a tampered MPC certificate, against the spec copy without amplitude checks."""
     spec = tmp_path / "spec" / f"{MPC}.yaml"
     spec.parent.mkdir(exist_ok=True)
     spec.write_bytes(_mpc_spec_text().encode())
-    return _fails(_write(tmp_path, MPC, cert), spec_path=spec)
+    return _fails(_write(tmp_path, MPC, cert), spec_path=spec, trajectory_dir=traj)
 
 
-def test_changed_mpc_rho_in_law(tmp_path):
+def test_changed_mpc_rho_in_law(tmp_path, mpc_traj):
     cert = _mpc_with_law()
     law = cert["controller"]["law"]
     law["rho"] = law["rho"] * 10.0
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     assert "law.rho vs controller.rho" in msg, msg
     assert "unconstrained linear equivalent" in msg, msg
 
 
-def test_changed_mpc_rho_consistently(tmp_path):
+def test_changed_mpc_rho_consistently(tmp_path, mpc_traj):
     """rho changed in the law and the controller's parameters alike: the QP replay and the metrics catch it."""
     cert = _mpc_with_law()
     base = copy.deepcopy(cert)
     cert["controller"]["law"]["rho"] = cert["controller"]["law"]["rho"] * 10.0
     cert["controller"]["rho"] = cert["controller"]["law"]["rho"]
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     assert "law.rho vs controller.rho" not in msg, msg
     assert "MPC u[" in msg or "unconstrained linear equivalent" in msg, msg
     assert base["controller"]["rho"] != cert["controller"]["rho"]
 
 
-def test_mpc_law_that_is_not_the_embedded_one(tmp_path):
+def test_mpc_law_that_is_not_the_embedded_one(tmp_path, mpc_traj):
     """The law of a lock written before the embedded law (polishing, adaptive rho, no embedded form) is rejected."""
     cert = _mpc_with_law()
     law = cert["controller"]["law"]
     del law["embedded"]
     law["solver"].update(polishing=True, adaptive_rho=True, adaptive_rho_interval=25)
     cert["controller"]["osqp_settings"] = dict(law["solver"])
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     for needle in ("law.embedded.form is None", "law.solver.polishing is True", "law.solver.adaptive_rho is True",
                    "law.embedded.snap_V is None", "law.embedded.rho is missing"):
         assert needle in msg, msg
@@ -198,7 +212,7 @@ def _set_osqp_rho(cert: dict, rho) -> None:
     c["law"]["embedded"]["rho"]["value"] = rho
 
 
-def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path):
+def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path, mpc_traj):
     """Any positive rho is a law, but the certified one must be the choice its own record's rule makes."""
     cert = _mpc_with_law()
     rec = cert["controller"]["law"]["embedded"]["rho"]
@@ -207,24 +221,24 @@ def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path):
     other = min((e for e in rec["candidates"] if e["rho"] != rec["value"] and "qp_iterations_max" in e),
                 key=lambda e: (e["qp_iterations_max"], e.get("qp_iterations_total", 0)))["rho"]
     _set_osqp_rho(cert, other)
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     assert "law.solver.rho vs the rho its record's rule chooses" in msg, msg
 
 
-def test_mpc_osqp_rho_must_be_positive(tmp_path):
+def test_mpc_osqp_rho_must_be_positive(tmp_path, mpc_traj):
     cert = _mpc_with_law()
     _set_osqp_rho(cert, -cert["controller"]["law"]["solver"]["rho"])
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     assert "law.solver.rho is -" in msg and "must be a positive number" in msg, msg
 
 
-def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path):
+def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path, mpc_traj):
     """The chosen rho's worst iterations in the record are the scenarios' metrics.qp_iterations_max."""
     cert = _mpc_with_law()
     rec = cert["controller"]["law"]["embedded"]["rho"]
     chosen = next(e for e in rec["candidates"] if e["rho"] == rec["value"])
     chosen["qp_iterations_max"] -= 25
-    msg = _mpc_fails(tmp_path, cert)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj)
     assert "the chosen rho's qp_iterations_max vs the scenarios'" in msg, msg
 
 
