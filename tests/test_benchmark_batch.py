@@ -1,7 +1,7 @@
 """The public PID benchmark batch (benchmarks/batch/): one plant per family compiled, the engine at or ahead of classical.
 
 ``make bench`` compiles all of it (benchmarks/bench_batch.py; ``--quick``: one plant per family); here
-two of them are compiled in one ``synth compile --jobs 2`` (locks into tmp_path, never into controllers/), and
+one of them is compiled by ``synth compile`` (locks into tmp_path, never into controllers/), and
 each must pass its spec, settle no slower than its classical design (SIMC, AMIGO or MIGO,
 computed by make_batch.py without synth) and reach an Ms no higher than the classical Ms
 rounded up at the third decimal. The classical design's numbers come from synth's verifier;
@@ -32,9 +32,9 @@ MB = bench_batch._make_batch()
 PLANTS = {p["name"]: p for p in MB.PLANTS}
 
 
-# compiled here: a stable lag with dead time and an integrating plant with dead time (two of the eight families);
+# compiled here: an integrating plant with dead time (one of the eight families);
 # every representative is compiled by `benchmarks/bench_batch.py --quick`, all twenty plants by `make bench`
-COMPILED = ["fotd-tau0.5", "int-delay"]
+COMPILED = ["int-delay"]
 
 
 @pytest.fixture(scope="module")

@@ -207,8 +207,16 @@ def test_relock_rewrites_a_lock_that_would_be_kept(small, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("content", ["{not json", '{"spec": "x"}\n', "[1, 2]\n"])
-def test_a_lock_that_is_not_a_certificate_is_named_and_replaced_only_by_a_successful_compile(tmp_path, capsys,
-                                                                                           content):
+def test_a_lock_that_is_not_a_certificate_is_named(tmp_path, content):
+    from synth.lock import read_lock
+    path = tmp_path / "small-pid.json"
+    path.write_text(content)
+    cert, why = read_lock(path)
+    assert cert is None and str(path) in why and "replaced only by a successful compile" in why
+
+
+def test_a_lock_that_is_not_a_certificate_is_replaced_only_by_a_successful_compile(tmp_path, capsys):
+    content = "[1, 2]\n"  # every kind of broken lock reads as above (read_lock); one of them through compile
     ctl = tmp_path / "controllers"
     ctl.mkdir()
     for stem in ("small-pid", "impossible-pid"):
