@@ -33,7 +33,7 @@ from scipy.optimize import minimize_scalar
 from ..jsonio import to_plain
 from .margins import frequency_grid
 
-__all__ = ["UnmodelledDynamics", "LoopPeaks", "loop_peaks", "disk_margin_from_alpha", "REFINED_PEAKS", "PEAK_NAMES",
+__all__ = ["UnmodelledDynamics", "LoopPeaks", "loop_peaks", "golden_max", "disk_margin_from_alpha", "REFINED_PEAKS", "PEAK_NAMES",
            "closed_loop_magnitude", "batch_peaks"]
 
 REFINED_PEAKS = 4  # local maxima of the grid refined per quantity (those within 1 % of the largest): a second
@@ -302,6 +302,37 @@ def closed_loop_magnitude(name: str, C, G, W=None) -> np.ndarray:
     return v
 
 
+def golden_max(fun, a, b, best, iters: int = 30):
+    """Per row, the largest value of ``fun`` found by a golden-section search on [a, b] (one new point a step), at
+    least ``best`` (the grid's largest sample between the bracket's ends).
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)`` -> values at one frequency per row, Hz -> the peaked quantity.
+    a, b : ndarray
+        The bracket per row, Hz (the grid's neighbours of the largest sample).
+    best : ndarray
+        The largest sample per row.
+    iters : int
+        Golden-section steps.
+    """
+    g = (np.sqrt(5) - 1) / 2
+    c1, c2 = b - g * (b - a), a + g * (b - a)
+    s1, s2 = fun(c1), fun(c2)
+    for _ in range(iters):
+        best = np.maximum(best, np.maximum(s1, s2))
+        left = s1 > s2  # the peak lies in [a, c2]
+        b = np.where(left, c2, b)
+        a = np.where(left, a, c1)
+        n1 = np.where(left, b - g * (b - a), c2)
+        n2 = np.where(left, c1, a + g * (b - a))
+        fx = fun(np.where(left, n1, n2))
+        s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
+        c1, c2 = n1, n2
+    return np.maximum(best, np.maximum(s1, s2))
+
+
 def batch_peaks(Cg, Gg, f, at, names, weight=None, iters: int = 30) -> dict:
     """The requirement values of ``names`` (PEAK_NAMES) for every row of a batch, on a grid refined by golden section.
 
@@ -329,7 +360,6 @@ def batch_peaks(Cg, Gg, f, at, names, weight=None, iters: int = 30) -> dict:
     """
     B = Cg.shape[0]
     rows = np.arange(B)
-    g = (np.sqrt(5) - 1) / 2
     out = {}
     for name in names:
         Wg = weight(f)[None, :] if name == "unmodelled_dynamics" else None
@@ -342,19 +372,7 @@ def batch_peaks(Cg, Gg, f, at, names, weight=None, iters: int = 30) -> dict:
         def val(x, name=name):
             C, G = at(rows, x)
             return closed_loop_magnitude(name, C, G, weight(x) if name == "unmodelled_dynamics" else None)
-        c1, c2 = b - g * (b - a), a + g * (b - a)
-        s1, s2 = val(c1), val(c2)
-        for _ in range(iters):
-            best = np.maximum(best, np.maximum(s1, s2))
-            left = s1 > s2  # the peak lies in [a, c2]
-            b = np.where(left, c2, b)
-            a = np.where(left, a, c1)
-            n1 = np.where(left, b - g * (b - a), c2)
-            n2 = np.where(left, c1, a + g * (b - a))
-            fx = val(np.where(left, n1, n2))
-            s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
-            c1, c2 = n1, n2
-        peak = np.maximum(best, np.maximum(s1, s2))
+        peak = golden_max(val, a, b, best, iters)
         if name == "disk_margin":
             with np.errstate(all="ignore"):
                 peak = np.degrees(2.0 * np.arctan(0.5 / peak))  # alpha / 2 = 1 / (2 max |(S - T)/2|)

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..amplitude import derived_name, linear_range_scale, reach_scale, rung_scale, step_only
 from ..analysis.margins import frequency_grid
-from ..analysis.peaks import PEAK_NAMES, batch_peaks
+from ..analysis.peaks import PEAK_NAMES, batch_peaks, golden_max
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
@@ -943,21 +943,8 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None, C=None, G=
             v[v == np.inf] = _FLOAT_MAX  # as np.nan_to_num(v, nan=inf), without its overhead on small arrays
             v[np.isnan(v)] = np.inf
             return v
-        # golden-section search for the peak between the grid's neighbours of the largest sample (one new point a step)
-        g = (np.sqrt(5) - 1) / 2
-        c1, c2 = b - g * (b - a), a + g * (b - a)
-        s1, s2 = sens(c1), sens(c2)
-        for _ in range(30):
-            best = np.maximum(best, np.maximum(s1, s2))
-            left = s1 > s2  # the peak lies in [a, c2]
-            b = np.where(left, c2, b)
-            a = np.where(left, a, c1)
-            n1 = np.where(left, b - g * (b - a), c2)
-            n2 = np.where(left, c1, a + g * (b - a))
-            fx = sens(np.where(left, n1, n2))
-            s1, s2 = np.where(left, fx, s2), np.where(left, s1, fx)
-            c1, c2 = n1, n2
-        out["peak_sensitivity"] = np.maximum(best, np.maximum(s1, s2))
+        # golden-section search for the peak between the grid's neighbours of the largest sample
+        out["peak_sensitivity"] = golden_max(sens, a, b, best, 30)
     peaks = [n for n in PEAK_NAMES if n in want]
     if peaks:
         def cg(rows, fq):
