@@ -11,7 +11,7 @@ from synth.cli import main
 from synth.executor import open_executor, project_config
 from synth.robust import robustness_report
 
-SPECS = ["specs/ipmc3-position-lqr.yaml", "tests/data/small-pid.yaml"]
+SPECS = ["tests/data/integrating-third-order-lqr.yaml", "tests/data/small-pid.yaml"]  # an LQR and a PID, both quick
 
 
 def _untimed(x):
