@@ -35,6 +35,20 @@ def _write(tmp_path: Path, name: str, cert: dict) -> Path:
     return p
 
 
+def _compiled(base: Path, spec) -> Path:
+    """``synth compile SPEC`` in a subprocess (the command line, no synth import here) into ``base``; the lock it
+    wrote (``base/ctl/<stem>.json``)."""
+    import subprocess
+    import sys
+    exe = Path(sys.executable).parent / "synth"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
+    p = subprocess.run(cmd + ["compile", str(spec), "--out", str(base / "out"), "--controllers", str(base / "ctl"),
+                              "--no-report"], cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
+    path = base / "ctl" / f"{Path(spec).stem}.json"
+    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return path
+
+
 def _fails(path: Path, **kw) -> str:
     with pytest.raises(CertificateMismatch) as exc:
         check_certificate(path, **kw)
@@ -369,17 +383,7 @@ PROOF_SPEC = ROOT / "tests" / "data" / f"{PROOF}.yaml"
 @pytest.fixture(scope="module")
 def proof_cert(tmp_path_factory) -> Path:
     """``synth compile tests/data/proof-settling-pid.yaml`` into a temporary directory (subprocess)."""
-    import subprocess
-    import sys
-    base = tmp_path_factory.mktemp("proof-settling")
-    exe = Path(sys.executable).parent / "synth"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
-    p = subprocess.run(cmd + ["compile", str(PROOF_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
-                              "--controllers", str(base / "ctl"), "--no-report"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
-    path = base / "ctl" / f"{PROOF}.json"
-    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
-    return path
+    return _compiled(tmp_path_factory.mktemp("proof-settling"), PROOF_SPEC.relative_to(ROOT))
 
 
 def _proof_variant(tmp_path: Path, proof_cert: Path, spec_edit=None):
@@ -474,18 +478,10 @@ scenarios:
 
 @pytest.fixture(scope="module")
 def volt_cert(tmp_path_factory):
-    import subprocess
-    import sys
     base = tmp_path_factory.mktemp("volt")
     spec = base / "volt-pid.yaml"
     spec.write_text(VOLT_SPEC, encoding="utf-8")
-    exe = Path(sys.executable).parent / "synth"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
-    p = subprocess.run(cmd + ["compile", str(spec), "--out", str(base / "out"), "--controllers", str(base / "ctl"),
-                              "--no-report"], cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
-    path = base / "ctl" / "volt-pid.json"
-    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
-    return path, spec
+    return _compiled(base, spec), spec
 
 
 def test_voltage_requirements_certificate_passes(volt_cert):

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from .checker import ROOT, CertificateMismatch, check_certificate
-from .test_tampering import PID, _cert, _fails, _req, _write, with_breakdown  # noqa: F401  (a fixture)
+from .test_tampering import PID, _cert, _compiled, _fails, _req, _write, with_breakdown  # noqa: F401  (a fixture)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -25,17 +25,7 @@ RIG_PLANTS = ROOT / "tests" / "data" / "plants"
 @pytest.fixture(scope="module")
 def rig_cert(tmp_path_factory) -> Path:
     """``synth compile tests/data/rig-pid.yaml`` into a temporary directory (subprocess)."""
-    import subprocess
-    import sys
-    base = tmp_path_factory.mktemp("rig")
-    exe = Path(sys.executable).parent / "synth"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
-    p = subprocess.run(cmd + ["compile", str(RIG_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
-                              "--controllers", str(base / "ctl"), "--no-report"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
-    path = base / "ctl" / "rig-pid.json"
-    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
-    return path
+    return _compiled(tmp_path_factory.mktemp("rig"), RIG_SPEC.relative_to(ROOT))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -47,17 +37,7 @@ FILTERED_SPEC = ROOT / "tests" / "data" / "filtered-pid.yaml"   # T_f fixed at 2
 @pytest.fixture(scope="module")
 def filtered_cert(tmp_path_factory) -> Path:
     """``synth compile tests/data/filtered-pid.yaml`` into a temporary directory (subprocess)."""
-    import subprocess
-    import sys
-    base = tmp_path_factory.mktemp("filtered")
-    exe = Path(sys.executable).parent / "synth"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]
-    p = subprocess.run(cmd + ["compile", str(FILTERED_SPEC.relative_to(ROOT)), "--out", str(base / "out"),
-                              "--controllers", str(base / "ctl"), "--no-report"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
-    path = base / "ctl" / "filtered-pid.json"
-    assert path.is_file(), f"synth compile wrote no certificate (exit {p.returncode}):\n{p.stdout}\n{p.stderr}"
-    return path
+    return _compiled(tmp_path_factory.mktemp("filtered"), FILTERED_SPEC.relative_to(ROOT))
 
 
 def _rig_check(path: Path):
