@@ -39,10 +39,13 @@ constraints: $(VENV)/.installed
 	{ sed -n '1,2p' constraints.txt; $(PY) -m pip freeze --all --exclude-editable | grep -v '^#\|^setuptools=='; } > constraints.txt.new
 	mv constraints.txt.new constraints.txt
 
-# the price of robustness: ipmc1-position-pid's worst settling against Ms (build/tradeoff/)
+# the price of robustness: each finger's nominal PID, worst settling (and the gain +/-20 % yield) against Ms,
+# in build/tradeoff/; the -robust specs' reports link their finger's curve
+FINGER_PIDS := $(foreach n,1 2 3,specs/ipmc$(n)-position-pid.yaml specs/ipmc$(n)-force-pid.yaml)
 tradeoff: $(VENV)/.installed
-	$(SYNTH) tradeoff specs/ipmc1-position-pid.yaml --vary peak_sensitivity_max --from 1.2 --to 3 --points 8 \
-		--out build/tradeoff --jobs 2
+	for s in $(FINGER_PIDS); do \
+		$(SYNTH) tradeoff $$s --vary peak_sensitivity_max --from 1.2 --to 3 --points 8 --out build/tradeoff --jobs 2 \
+			|| exit 1; done
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/run.py 5

@@ -26,7 +26,7 @@ __all__ = ["certificate", "lock_certificate", "design_from_certificate", "contro
            "trajectories_of", "BUILD_ONLY", "CERTIFICATE_FORMAT", "box_messages", "numerical_versions", "Certificate", "validate_certificate", "read_certificate"]
 
 # in build/<spec>/controller.json, never in the lock certificate: they depend on the machine or on this run
-BUILD_ONLY = ("timing", "other_designs", "versions", "lock")
+BUILD_ONLY = ("timing", "other_designs", "price_of_robustness", "versions", "lock")
 # what a certificate holds; raised when a version derives more from a design (a new field, a renamed one): a
 # committed lock of an older format then keeps its design and gets its derived sections anew (synth.lock)
 CERTIFICATE_FORMAT = 2
@@ -334,6 +334,7 @@ class Certificate(_Model):
     comparison: dict[str, Any] | None = None
     timing: dict[str, Any] | None = None
     other_designs: list[dict[str, Any]] | None = None
+    price_of_robustness: dict[str, Any] | None = None
     versions: dict[str, Any] | None = None
     lock: dict[str, Any] | None = None
 

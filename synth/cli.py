@@ -285,14 +285,18 @@ def cmd_compile(args) -> int:
         for o in c.get("other_designs", []):
             print(f"  vs {o['family']} design {o['spec']}: settling {_fmt(o.get('settling_time_s_worst'))} s, overshoot "
                   f"{_fmt(o.get('overshoot_pct_worst'))} %, PM {_fmt(o.get('phase_margin_deg_worst'))} deg")
+        if c.get("price_of_robustness"):
+            from .report.pages import robustness_price_text
+            print(f"  {robustness_price_text(c)}")
         lockfile = f"{args.controllers}/{Path(spec).stem}.json"
         print(f"  wrote {res.out_dir}/controller.json" + (f" and {lockfile}" if res.lock_written else ""))
         _print_lock(res, lockfile)
         if not res.ok:
             worst = max(worst, 1)
         from .report.build import binding_requirement
-        rows.append({"spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
-                     "family": c.get("controller", {}).get("type"), **summ,
+        # the summary first: its own "passed" (the scenarios') must not override the verdict's
+        rows.append({**summ, "spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
+                     "family": c.get("controller", {}).get("type"),
                      "binding": binding_requirement(c),
                      "solve_s": solve_s, "not_met": res.messages,
                      "lock": None if res.lock is None else ("kept" if res.lock.action == "keep" else

@@ -100,7 +100,9 @@ def h2_norms(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> np.n
             continue
         if np.max(np.abs(np.linalg.eigvals(A[i]))) >= 1.0:
             continue
-        P = sla.solve_discrete_lyapunov(A[i], np.outer(B[i], B[i]))
+        # bilinear: Bartels-Stewart on the Cayley transform; the default "direct" (Kronecker) method loses digits
+        # and warns on loops with poles near z = 1 (integrator, slow strip modes)
+        P = sla.solve_discrete_lyapunov(A[i], np.outer(B[i], B[i]), method="bilinear")
         v = D[i] * D[i] + float(C[i] @ P @ C[i])
         out[i] = math.sqrt(v) if v >= 0 else math.inf
     return out

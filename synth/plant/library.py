@@ -77,10 +77,10 @@ def _delay_samples(pf, data, spath) -> int:
 
 
 def _printed_zpk(pf):
-    """The used pole/zero table as printed, (zeros, poles, gain), or None when the file uses another form."""
-    if pf.use != "zpk":
-        return None
+    """The published pole/zero table as printed, (zeros, poles, gain), or None when the file has none."""
     z = pf.published.zpk
+    if z is None:
+        return None
     return tuple(z.zeros_c()), tuple(z.poles_c()), float(z.gain)
 
 
@@ -225,6 +225,6 @@ def load_plant(path_or_name: str | Path, directory=None) -> Plant:
         form_used=pf.use, use_reason=pf.use_reason, provenance=pf.provenance, notes=tuple(pf.notes),
         source=src, path=spath, sha256=hashlib.sha256(raw).hexdigest(), tf=G, forms=forms,
         interval=interval,
-        zpk=_printed_zpk(pf),
+        zpk=_printed_zpk(pf) if pf.use == "zpk" else None, zpk_table=_printed_zpk(pf),
     )
     return replace(plant, checks=tuple(run_checks(plant)))

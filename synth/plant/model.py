@@ -97,6 +97,9 @@ class Plant:
     zpk : tuple or None
         The published pole/zero table as printed, ``(zeros, poles, gain)`` (complex tuples and a
         float), when the plant file ``use:``s its ``zpk`` form: rounding acts on these digits.
+    zpk_table : tuple or None
+        The published pole/zero table as printed, whichever form the file uses (a rounding set
+        with ``form: zpk`` draws from it).
     forms : dict
         Every published form as a discrete transfer function, keyed by form name.
     checks : list of Finding
@@ -125,6 +128,7 @@ class Plant:
     input_delay_samples: int = 0
     output_unit_assumed: bool = False
     zpk: tuple | None = None  # (zeros, poles, gain) as printed, when ``use: zpk``
+    zpk_table: tuple | None = None  # the same table whenever the file prints one
 
     @property
     def num(self) -> np.ndarray:

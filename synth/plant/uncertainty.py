@@ -139,13 +139,13 @@ def zpk_from_parameters(values, layout, n_zeros: int, n_poles: int) -> tuple[lis
     return roots["zero"], roots["pole"], gain
 
 
-def _rounded_zpk(plant, u: np.ndarray, digits: int) -> DiscreteTF:
+def _rounded_zpk(plant, table: tuple, u: np.ndarray, digits: int) -> DiscreteTF:
     """A rounding member of a plant used in its pole/zero form: every printed number moved by u times its half unit.
 
     ``u`` holds one number in [-1, 1) per entry of :func:`zpk_parameters`; the input dead time
     is kept (z^-N).
     """
-    zeros, poles, gain = plant.zpk
+    zeros, poles, gain = table
     values, layout = zpk_parameters(zeros, poles, gain)
     moved = values + u * rounding_half_unit(values, digits)
     z, p, k = zpk_from_parameters(moved, layout, len(zeros), len(poles))
@@ -155,7 +155,7 @@ def _rounded_zpk(plant, u: np.ndarray, digits: int) -> DiscreteTF:
 
 
 def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None = None,
-                     digits: int | None = None, stream: str = "verification") -> list:
+                     digits: int | None = None, stream: str = "verification", form: str | None = None) -> list:
     """Members of an uncertainty set around ``plant``.
 
     Parameters
@@ -185,6 +185,10 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
     stream : {"verification", "design"}
         Which independent stream of ``seed`` to draw from (see :data:`STREAMS`); design
         members are named ``...[dK]``.
+    form : {"tf", "zpk"}, optional
+        For rounding: which printed form's digits to round (default: the form the plant file
+        uses). ``zpk`` draws from the file's pole/zero table even when the file uses ``tf``; ``tf``
+        only on a plant that uses its tf form.
 
     Returns
     -------
@@ -202,7 +206,7 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             G = c2d(nums[i], dens[i], plant.Ts, method)
             if delay:
                 G = DiscreteTF(G.num, np.concatenate([G.den, np.zeros(delay)]), G.Ts)
-            out.append(replace(plant, tf=G, name=f"{plant.name}~interval[{tagk}{i}]", checks=(), zpk=None))
+            out.append(replace(plant, tf=G, name=f"{plant.name}~interval[{tagk}{i}]", checks=(), zpk=None, zpk_table=None))
         return out
     if kind in ("gain", "pole_radius", "time_constant") and (amount is None or not 0 < amount < 1):
         raise InputError(f"a {kind} perturbation needs an amount between 0 and 100 %")
@@ -211,7 +215,15 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
     if kind == "rounding" and plant.form_used == "ct_interval_tf":
         raise InputError(f"plant {plant.name!r} uses its ct_interval_tf form, whose printed numbers are coefficient "
                          "bounds, not coefficients: there are no digits to round (sample the boxes: interval)")
+    table = None
+    if kind == "rounding" and (form or plant.form_used) == "zpk":
+        table = plant.zpk if plant.zpk is not None else plant.zpk_table
+        if table is None:
+            raise InputError(f"plant {plant.name!r} prints no pole/zero table to round (form: zpk)")
     num0, den0 = plant.num, plant.den
+    if kind == "rounding" and form == "tf" and plant.form_used != "tf":
+        raise InputError(f"plant {plant.name!r} uses its {plant.form_used} form: rounding the digits of its tf form "
+                         "is not supported (the default rounds the form it uses)")
     for i in range(n):
         if kind == "gain":
             f = rng.uniform(1 - amount, 1 + amount)
@@ -225,8 +237,8 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
             f = rng.uniform(1 - amount, 1 + amount)
             G = _time_constants_scaled(plant, f)
             tag = f"x{f:.4f}"
-        elif kind == "rounding" and plant.form_used == "zpk" and plant.zpk is not None:
-            G = _rounded_zpk(plant, rng.uniform(-1, 1, len(zpk_parameters(*plant.zpk)[0])), digits)
+        elif kind == "rounding" and table is not None:
+            G = _rounded_zpk(plant, table, rng.uniform(-1, 1, len(zpk_parameters(*table)[0])), digits)
             tag = ""
         elif kind == "rounding":
             hn = rounding_half_unit(num0, digits)
@@ -239,7 +251,8 @@ def perturbed_plants(plant, kind: str, n: int, seed: int, amount: float | None =
         else:
             raise InputError(f"unknown perturbation {kind!r}; expected gain, pole_radius, time_constant, rounding or "
                              "interval")
-        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tagk}{i}]{tag}", checks=(), zpk=None))
+        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tagk}{i}]{tag}", checks=(), zpk=None,
+                           zpk_table=None))
     return out
 
 
@@ -256,7 +269,8 @@ def corner_plants(plant, kind: str, amount: float) -> list:
             G = _time_constants_scaled(plant, f)
         else:
             raise InputError(f"a {kind} set has no corners")
-        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tag}]x{f:.4f}", checks=(), zpk=None))
+        out.append(replace(plant, tf=G, name=f"{plant.name}~{kind}[{tag}]x{f:.4f}", checks=(), zpk=None,
+                           zpk_table=None))
     return out
 
 

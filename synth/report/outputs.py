@@ -51,6 +51,8 @@ def write_compiled(path: str | Path, problem, outcome, out_dir: str | Path = "bu
     cert = outcome.certificate
     if controllers_dir is not None:
         cert["other_designs"] = _other_designs(Path(controllers_dir), path.stem, problem.plant.name)
+        if getattr(problem.spec, "nominal", None):
+            cert["price_of_robustness"] = price_of_robustness(cert, problem.spec.nominal, Path(controllers_dir))
     out = Path(out_dir) / path.stem
     _write_outputs(out, cert, outcome.trajectories, problem.plant, report, outcome.figures)
     res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, outcome.messages, out,
@@ -60,6 +62,36 @@ def write_compiled(path: str | Path, problem, outcome, out_dir: str | Path = "bu
         write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", lock_certificate(cert))
         res.lock_written = True
     return res
+
+
+def price_of_robustness(cert: dict, nominal: str, controllers_dir: Path) -> dict:
+    """What this design gives up against the committed nominal design of the same plant (spec ``nominal:``).
+
+    Parameters
+    ----------
+    cert : dict
+        This design's certificate (its ``verification.summary``).
+    nominal : str
+        The nominal spec's stem; its lock is ``controllers_dir/<nominal>.json``.
+
+    Returns
+    -------
+    dict
+        ``nominal_spec``, both worst settling times (s) and ``settling_time_given_up_s`` (this minus the
+        nominal's; negative when the robust design is faster), or ``missing`` when the nominal has no lock.
+    """
+    lock = controllers_dir / f"{nominal}.json"
+    mine = (cert.get("verification") or {}).get("summary", {}).get("settling_time_s_worst")
+    try:
+        theirs = json.loads(lock.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return {"nominal_spec": nominal, "missing": f"{lock} could not be read"}
+    ts = (theirs.get("verification") or {}).get("summary", {}).get("settling_time_s_worst")
+    out = {"nominal_spec": theirs.get("spec", nominal), "nominal_passed": theirs.get("passed"),
+           "nominal_settling_time_s_worst": ts, "settling_time_s_worst": mine}
+    if isinstance(ts, (int, float)) and isinstance(mine, (int, float)):
+        out["settling_time_given_up_s"] = mine - ts
+    return out
 
 
 def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:

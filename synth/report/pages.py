@@ -63,6 +63,28 @@ def _comparison_rows(cert):
     return comp["published"], comp["table"]
 
 
+TRADEOFF_CURVE = "../tradeoff/{nominal}-peak_sensitivity_max.png"  # where `make tradeoff` draws a finger's curve
+
+
+def robustness_price_text(cert: dict) -> str | None:
+    """One sentence: the worst settling time a robust design gives up against its nominal design (spec ``nominal:``)."""
+    pr = cert.get("price_of_robustness")
+    if not pr:
+        return None
+    if "missing" in pr:
+        return f"Price of robustness: the nominal design {pr['nominal_spec']} has no lock ({pr['missing']})."
+    given = pr.get("settling_time_given_up_s")
+    return (f"Price of robustness: worst settling {_f(pr.get('settling_time_s_worst'))} s against "
+            f"{_f(pr.get('nominal_settling_time_s_worst'))} s for the nominal design {pr['nominal_spec']}"
+            + ("" if pr.get("nominal_passed") else " (which does not pass)")
+            + (f": {_f(given)} s given up." if given is not None else "."))
+
+
+def _curve_link(cert: dict) -> str | None:
+    pr = cert.get("price_of_robustness")
+    return TRADEOFF_CURVE.format(nominal=Path(pr["nominal_spec"]).stem) if pr else None
+
+
 def report_markdown(cert: dict, images: list[str]) -> str:
     """report.md of a compiled spec."""
     name = Path(cert["spec"]).stem
@@ -96,6 +118,10 @@ def report_markdown(cert: dict, images: list[str]) -> str:
         lines.append("")
         lines.append("The published controller " + ("meets every requirement." if pub["passed"] else
                                                      "fails: " + "; ".join(pub["failures"][:6])))
+    if robustness_price_text(cert):
+        lines += ["", "## Price of robustness", "", robustness_price_text(cert), "",
+                  f"Worst settling against Ms for the nominal design, re-solved along Ms (drawn by `make tradeoff`): "
+                  f"[{_curve_link(cert)}]({_curve_link(cert)})"]
     lines += ["", "## Plots", ""] + [f"![{i}]({i})" for i in images]
     return "\n".join(lines) + "\n"
 
@@ -145,6 +171,11 @@ def report_html(cert: dict, images: list[str]) -> str:
                          f"<td>{_f(t['published'])}</td><td>{_f(t['ratio'], 3)}</td></tr>")
         parts.append("</table><p>The published controller " + ("meets every requirement." if pub["passed"] else
                      "fails: " + e("; ".join(pub["failures"][:6]))) + "</p>")
+    if robustness_price_text(cert):
+        link = e(_curve_link(cert))
+        parts.append(f"<h2>Price of robustness</h2><p id='price-of-robustness'>{e(robustness_price_text(cert))}</p>"
+                     f"<p>Worst settling against Ms for the nominal design, re-solved along Ms (drawn by "
+                     f"<code>make tradeoff</code>): <a href='{link}'>{link}</a></p>")
     parts.append("<h2>Plots</h2>" + "".join(f"<p><img src='{e(i)}' alt='{e(i)}'></p>" for i in images))
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

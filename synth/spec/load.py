@@ -202,6 +202,8 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
                                       noise_seed=sc.noise_seed, windows=tuple(wins), requirements=rq,
                                       events=tuple(evs), load=load, load_events=lev, load_windows=lwin))
     _rig_spec_checks(spec, scenarios, data, spath)
+    if spec.nominal is not None:
+        _check_nominal(spec, Path(path), data, spath)
     uncertainty, design_members = _uncertainty(spec, data, spath, plants, delay)
     amp = spec.amplitude_checks
     source = choose_source(scenarios) if amp.check else None
@@ -219,6 +221,21 @@ def build_problem(spec: Spec, data, path: str | Path) -> DesignProblem:
         plants=tuple(plants), design_members=tuple(design_members), uncertainty=tuple(uncertainty),
         unit_assumption=unit_assumption, computation_delay_samples=delay, amplitude=ladder,
     )
+
+
+def _check_nominal(spec: Spec, path: Path, data, spath: str) -> None:
+    """``nominal:`` must name another spec of this folder whose plant is this spec's plant."""
+    loc = position_of(data, ("nominal",), spath)
+    other = path.parent / f"{spec.nominal}.yaml"
+    if other.resolve() == path.resolve():
+        raise SpecError("nominal: names this spec itself; name the spec of the nominal design of the same plant", loc)
+    if not other.is_file():
+        raise SpecError(f"nominal: {spec.nominal!r}: no spec {other.name} beside this one", loc)
+    doc = read_yaml(other, SpecError)
+    theirs = doc.get("plant") if isinstance(doc, dict) else None
+    if theirs != spec.plant:
+        raise SpecError(f"nominal: {spec.nominal!r} designs for plant {theirs!r}, this spec for {spec.plant!r}: the "
+                        "price of robustness compares two designs of one plant", loc)
 
 
 def _unit_assumption(spec: Spec, plants: list, unit: str) -> dict:
@@ -294,8 +311,15 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list, delay: int = 0):
             raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} uses its ct_interval_tf form, whose "
                             "printed numbers are coefficient bounds, not coefficients: there are no digits to round; "
                             "sample the boxes with perturb: interval", position_of(data, key + ("perturb",), spath))
+        if u.perturb == "rounding" and u.form == "zpk" and base.zpk_table is None:
+            raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} prints no pole/zero table (published.zpk) "
+                            "whose digits form: zpk could round", position_of(data, key + ("form",), spath))
+        if u.perturb == "rounding" and u.form == "tf" and base.form_used != "tf":
+            raise SpecError(f"uncertainty set {u.label!r}: plant {base.name!r} uses its {base.form_used} form; rounding "
+                            "the digits of its tf form is not supported (leave form: out to round the form it uses)",
+                            position_of(data, key + ("form",), spath))
         amount = None if u.amount is None else u.amount / 100.0
-        members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits)
+        members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits, form=u.form)
         sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base))
         if u.design_corners:
             from ..plant.uncertainty import corner_plants
@@ -303,7 +327,7 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list, delay: int = 0):
         if u.design_samples:
             # drawn from a stream of their own: the verification sample stays independent of what was designed on
             design.extend(perturbed_plants(base, u.perturb, u.design_samples, u.seed, amount=amount, digits=u.digits,
-                                           stream="design"))
+                                           stream="design", form=u.form))
     return sets, design
 
 

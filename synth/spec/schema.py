@@ -281,7 +281,8 @@ class UncertaintySet(StrictModel):
     DC gain kept: what "the strip is 20 % slower" means), ``rounding`` (every printed
     number of the form the plant file uses — a pole/zero table's poles, zeros and gain, else the
     coefficients — uniform within half a unit of its ``digits``-th significant digit: the set of
-    models the printed numbers cannot tell apart), ``interval`` (members of the plant's
+    models the printed numbers cannot tell apart; ``form: zpk`` or ``tf`` rounds that printed form
+    instead of the one the plant uses), ``interval`` (members of the plant's
     coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
     (default: the spec's nominal plant). ``design_corners`` adds the set's two extremes to
     synthesis (for ``gain`` and ``pole_radius``). ``design_samples`` further members join the named
@@ -296,6 +297,8 @@ class UncertaintySet(StrictModel):
     perturb: Literal["gain", "pole_radius", "time_constant", "rounding", "interval"]
     amount: Percent | None = None
     digits: int | None = Field(default=None, ge=1, le=12)
+    form: Literal["tf", "zpk"] | None = Field(default=None, description="rounding: the printed form whose digits are "
+                                              "rounded (default: the form the plant file uses)")
     of: str | None = None
     samples: int = Field(default=200, ge=1, le=100_000)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
@@ -316,6 +319,9 @@ class UncertaintySet(StrictModel):
             raise ValueError("perturb: rounding needs digits (significant digits of the published coefficients)")
         if self.perturb != "rounding" and self.digits is not None:
             raise ValueError(f"perturb: {self.perturb} takes no digits")
+        if self.perturb != "rounding" and self.form is not None:
+            raise ValueError(f"perturb: {self.perturb} takes no form (form: names the printed form a rounding set "
+                             "rounds)")
         if self.design_corners and self.perturb not in ("gain", "pole_radius", "time_constant"):
             raise ValueError("design_corners applies to perturb: gain, pole_radius or time_constant (a set with two "
                              "extremes)")
@@ -396,6 +402,11 @@ class Spec(StrictModel):
                                   "'2 samples', or a multiple of Ts such as '0.01 s' (the plant gets that much more "
                                   "input dead time)")
     compare_with: ReferenceController | None = None
+    nominal: str | None = Field(
+        default=None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$", max_length=120,
+        description="the spec (its file name without .yaml, in this spec's folder) of the nominal design of the same "
+                    "plant: the certificate states the worst settling time this design gives up against its lock "
+                    "(the price of robustness)")
     expect_infeasible: list[Literal["steady_state_reachability", "settling_time_physical_limit"]] = Field(
         default_factory=list, max_length=2,
         description="proofs of infeasibility this spec expects: steady_state_reachability (a reference level no "

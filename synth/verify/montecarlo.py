@@ -200,7 +200,7 @@ def uncertainty_report(label: str, of: str, config, members: list) -> dict:
     gains = np.array([m["dc_gain"] for m in members], float)
     fin = gains[np.isfinite(gains)]
     rep = {"name": label, "plant": of, "perturb": config.perturb, "amount_pct": config.amount,
-           "digits": config.digits, "samples": n, "seed": int(config.seed),
+           "digits": config.digits, **({"form": config.form} if config.form else {}), "samples": n, "seed": int(config.seed),
            "design_samples": int(config.design_samples), "design_stream": "independent of the verification members",
            "passed_members": int(k), "fraction": k / n,
            "confidence": conf, "fraction_lower_bound": lb,

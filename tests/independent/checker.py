@@ -3540,8 +3540,8 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
     gain: the base's num times one factor in 1 +/- amount, the base's den; pole_radius: den_i =
     base den_i f^i (every pole scaled by f in 1 +/- amount), num a multiple of the base's keeping its
     DC gain; rounding (base in ``tf`` form): every coefficient within half a unit of the last of
-    ``digits`` significant digits of the base's; (base in ``zpk`` form) the member redrawn from the plant
-    file's printed poles, zeros and gain (:mod:`uncertainty_sets`).  Interval members are not checked here.
+    ``digits`` significant digits of the base's; (base in ``zpk`` form, or the set's ``form: zpk``) the
+    member redrawn from the plant file's printed poles, zeros and gain (:mod:`uncertainty_sets`).  Interval members are not checked here.
     ``corner`` (``"lo"``/``"hi"``): a design corner ``<plant>~<perturb>[lo|hi]x<factor>``, factor
     exactly 1 -/+ amount, num/den as :func:`design_corner` builds them (to PLANT_RTOL).
     """
@@ -3611,7 +3611,7 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
             return f"factor {f!r} outside 1 +/- {amt:g}"
         if fac is None or abs(f - fac) > 0.5e-4 * (1 + 1e-9) + 1e-15:
             return f"factor {f!r} does not round to the name's x{m.group('f')}"
-    elif kind == "rounding" and base.form == "tf" and u.get("digits") is not None:
+    elif kind == "rounding" and (u.get("form") or base.form) == "tf" and u.get("digits") is not None:
         dig = int(u["digits"])
         if len(num) != len(bn) or len(den) != len(bd):
             return "coefficient count differs from the base plant's"
@@ -3621,10 +3621,10 @@ def _member_problem(u: dict, base: PlantModel | None, name: str, num, den, desig
                 if abs(x - x0) > half * (1 + 1e-9) + 1e-15:
                     return (f"{what}[{k}] = {x!r} is not within half a unit of the {dig}th significant digit of "
                             f"the base's {x0!r}")
-    elif kind == "rounding" and base.form == "zpk" and u.get("digits") is not None and base.file:
+    elif kind == "rounding" and (u.get("form") or base.form) == "zpk" and u.get("digits") is not None and base.file:
         zpk_rounding_problem = uncertainty_sets.zpk_rounding_problem  # the printed poles, zeros and gain, redrawn
         return zpk_rounding_problem(load_yaml(base.file), int(u["digits"]), int(u.get("seed", 0)), index, design,
-                                    num, den)
+                                    num, den, table=u.get("form") == "zpk")
     return None
 
 

@@ -37,9 +37,10 @@ def _cplx(s) -> complex:
     return complex(str(s).replace(" ", "").replace("i", "j"))
 
 
-def printed_zpk(doc: dict) -> tuple | None:
-    """(zeros, poles, gain) of a plant file's ``published.zpk`` when the file uses it, else None."""
-    if doc.get("use") != "zpk":
+def printed_zpk(doc: dict, table: bool = False) -> tuple | None:
+    """(zeros, poles, gain) of a plant file's ``published.zpk`` when the file uses it (or, with ``table``, prints
+    it: a set's ``form: zpk``), else None."""
+    if doc.get("use") != "zpk" and not (table and (doc.get("published") or {}).get("zpk")):
         return None
     f = (doc.get("published") or {}).get("zpk") or {}
     return [_cplx(z) for z in f.get("zeros") or []], [_cplx(p) for p in f.get("poles") or []], float(f["gain"])
@@ -88,15 +89,22 @@ def zpk_rounding_member(zpk: tuple, digits: int, seed: int, index: int, design: 
     return np.real(num), np.real(den)
 
 
-def zpk_rounding_problem(doc: dict, digits: int, seed: int, index: int, design: bool, num, den) -> str | None:
-    """Why the certificate's num/den is not rounding member ``index`` of the plant file's pole/zero table, or None."""
-    zpk = printed_zpk(doc)
+def zpk_rounding_problem(doc: dict, digits: int, seed: int, index: int, design: bool, num, den,
+                         table: bool = False) -> str | None:
+    """Why the certificate's num/den is not rounding member ``index`` of the plant file's pole/zero table, or None.
+
+    ``table``: the set names ``form: zpk``, so the table is rounded even when the file uses its tf form.
+    """
+    zpk = printed_zpk(doc, table)
     if zpk is None:
-        return None
+        return "the plant file prints no pole/zero table to round" if table else None
     en, ed = zpk_rounding_member(zpk, digits, seed, index, design)
     a_n, a_d = np.asarray(num, float), np.asarray(den, float)
     a_n, a_d = a_n / a_d[0], a_d / a_d[0]
     a_n = np.trim_zeros(a_n, "f")
+    # an input dead time (the file's, or the spec's computation delay) is z^-N: N trailing zeros of den, checked
+    # with the base plant; the table has no pole at 0, so the rebuilt den has none
+    a_d = np.trim_zeros(a_d, "b")
     for what, a, b in (("num", a_n, en), ("den", a_d, ed)):
         if len(a) != len(b):
             return f"{what} has {len(a)} coefficients, the rebuilt rounding member {len(b)}"

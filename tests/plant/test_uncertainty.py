@@ -115,3 +115,28 @@ def test_rounding_a_pole_zero_table_moves_its_printed_digits_and_keeps_the_dc_ga
     for i, m in enumerate(design):
         assert chk.zpk_rounding_problem(doc, 4, 0, i, True, m.num, m.den) is None
     assert "not the rounding member" in chk.zpk_rounding_problem(doc, 4, 0, 1, False, members[0].num, members[0].den)
+
+
+def test_rounding_the_table_of_a_tf_plant_pins_its_dc_gain():
+    """ipmc1-position uses its tf (4-22), whose numerator nearly cancels at z = 1: rounding its digits moves the
+    DC gain by tens of percent. ``form: zpk`` rounds its printed Table 4-1 instead: every member's DC gain stays
+    within 1.5 % of the nominal's, its delay (one sample of computation) kept; the checker rebuilds the same."""
+    from synth.plant.library import plant_library_dir, with_input_delay
+    from synth.yamlio import read_yaml
+    p = with_input_delay(load_plant("ipmc1-position"), 1)
+    tf_members = perturbed_plants(p, "rounding", 50, seed=1, digits=4)
+    table = perturbed_plants(p, "rounding", 50, seed=1, digits=4, form="zpk")
+    ratio_tf = np.array([m.dc_gain / p.dc_gain for m in tf_members])
+    ratio_zpk = np.array([m.dc_gain / p.dc_gain for m in table])
+    assert np.ptp(ratio_tf) > 0.5
+    assert np.all(np.abs(ratio_zpk - 1) < 0.015)
+    assert all(m.den[-1] == 0 and m.den[-2] != 0 for m in table)  # z^-1: one trailing zero of den
+    with pytest.raises(Exception, match="not supported"):
+        perturbed_plants(load_plant("ipmc1-force"), "rounding", 2, seed=1, digits=4, form="tf")
+    chk = _checker_sets()
+    doc = read_yaml(plant_library_dir() / "ipmc1-position.yaml", ValueError)
+    for i, m in enumerate(table[:5]):
+        assert chk.zpk_rounding_problem(doc, 4, 1, i, False, m.num, m.den, table=True) is None
+    assert chk.zpk_rounding_problem(doc, 4, 1, 0, False, table[0].num, table[0].den) is None  # not the used form
+    assert "not the rounding member" in chk.zpk_rounding_problem(doc, 4, 1, 1, False, table[0].num, table[0].den,
+                                                                 table=True)

@@ -1,0 +1,11 @@
+# expect: prints no pole/zero table
+plant: eap-position
+controller: {family: pid}
+actuator: {min: -3 V, max: 3 V}
+requirements: {overshoot_max: 20 %}
+scenarios:
+  - name: s
+    duration: 5 s
+    reference: [{at: 1 s, value: 0.1 mm}]
+uncertainty:
+  - {perturb: rounding, digits: 4, samples: 10, form: zpk}
