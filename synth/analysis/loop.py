@@ -123,7 +123,9 @@ def analyze_loop(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, band_hz=(0
         raise ValueError("the loop C G is improper (more zeros than poles): it cannot be realised")
     poles = closed_loop_poles(numL, denL)
     stable = bool(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
-    margins = loop_margins(numL, denL, Ts, band_hz)
+    # L evaluated as C times G (the expanded numL/denL lose digits near z = 1: analysis.margins.factors)
+    margins = loop_margins((np.asarray(ctrl_num, float), np.asarray(plant_num, float)),
+                           (np.asarray(ctrl_den, float), np.asarray(plant_den, float)), Ts, band_hz)
     peaks = loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts, unmodelled,
                        band_hz[1] if band_hz is not None else None)
     step = None

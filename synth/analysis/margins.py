@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-__all__ = ["Crossover", "PhaseCrossover", "LoopMargins", "loop_margins", "frequency_grid", "loop_response"]
+__all__ = ["Crossover", "PhaseCrossover", "LoopMargins", "loop_margins", "frequency_grid", "loop_response", "factors"]
 
 
 @dataclass(frozen=True)
@@ -111,18 +111,43 @@ class LoopMargins:
         }
 
 
+def factors(p) -> tuple:
+    """A polynomial (descending powers of z), or a product of polynomials given as a tuple of them, as that tuple.
+
+    A loop L = C G is best evaluated as its factors' values multiplied: the expanded product of two
+    polynomials with roots clustered near z = 1 (a plant's slow poles, a controller's integrator and
+    observer) is conditioned like the product of their conditions, which near the crossover of
+    ipmc1-force's LQR is 3.5e9 against 1.1e5 and 3.2e4 for the factors (|L| to 4e-8 instead of 1e-11).
+    """
+    if isinstance(p, tuple) and p and all(np.ndim(x) == 1 for x in p):
+        return tuple(np.asarray(x, float) for x in p)
+    return (np.atleast_1d(np.asarray(p, float)),)
+
+
 def loop_response(num, den, f, Ts):
-    """Frequency response of num(z)/den(z) at frequencies ``f`` (Hz) for sample time ``Ts`` (s)."""
+    """Frequency response of num(z)/den(z) at frequencies ``f`` (Hz) for sample time ``Ts`` (s).
+
+    ``num`` and ``den`` are polynomials, or tuples of polynomial factors (:func:`factors`), each
+    factor evaluated on its own.
+    """
     z = np.exp(2j * np.pi * np.asarray(f, float) * Ts)
     with np.errstate(all="ignore"):
-        return np.polyval(num, z) / np.polyval(den, z)
+        out = np.ones_like(z)
+        for p in factors(num):
+            out = out * np.polyval(p, z)
+        for p in factors(den):
+            out = out / np.polyval(p, z)
+        return out
 
 
 def frequency_grid(Ts: float, num=(), den=(), n: int = 6000, f_min: float = 1e-4) -> np.ndarray:
-    """Dense grid from ``f_min`` to the Nyquist frequency, thickened near pole and zero angles."""
+    """Dense grid from ``f_min`` to the Nyquist frequency, thickened near pole and zero angles (``num``,
+    ``den``: polynomials or tuples of factors)."""
     nyq = 0.5 / Ts
     parts = [np.logspace(np.log10(f_min), np.log10(nyq), n), np.linspace(f_min, nyq, n)]
-    for r in list(np.roots(num)) + list(np.roots(den)) if len(num) or len(den) else []:
+    roots = [r for p in (factors(num) + factors(den) if len(num) or len(den) else ()) if p.size > 1
+             for r in np.roots(p)]
+    for r in roots:
         if r != 0 and np.isfinite(r):
             fr = abs(np.angle(r)) / (2 * np.pi * Ts)
             bw = max(abs(1 - abs(r)) / (2 * np.pi * Ts), 1e-4)
@@ -142,8 +167,9 @@ def loop_margins(num, den, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e
 
     Parameters
     ----------
-    num, den : array_like
-        Loop transfer function coefficients, descending powers of z.
+    num, den : array_like or tuple of array_like
+        Loop transfer function coefficients, descending powers of z; or tuples of factors
+        (C's and G's polynomials), evaluated factor by factor (:func:`factors`).
     Ts : float
         Sample time, s.
     band_hz : tuple of float or None
@@ -156,8 +182,7 @@ def loop_margins(num, den, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e
     -------
     LoopMargins
     """
-    num = np.atleast_1d(np.asarray(num, float))
-    den = np.atleast_1d(np.asarray(den, float))
+    num, den = factors(num), factors(den)
     nyq = 0.5 / Ts
     f = frequency_grid(Ts, num, den, f_min=f_min)
     L = loop_response(num, den, f, Ts)
@@ -196,7 +221,7 @@ def loop_margins(num, den, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e
     Ln = loop_response(num, den, nyq, Ts)
     # a zero of L at z = -1 (num(-1) at rounding level: a bilinear filter's) maps Nyquist onto the origin, not onto
     # the negative real axis: no phase crossover there (its "margin" would be the rounding's sign and 700 dB)
-    zero_at_nyquist = abs(np.polyval(num, -1.0)) <= 1e-12 * float(np.sum(np.abs(num)))
+    zero_at_nyquist = any(abs(np.polyval(p, -1.0)) <= 1e-12 * float(np.sum(np.abs(p))) for p in num)
     if np.isfinite(Ln) and np.real(Ln) < 0 and abs(np.imag(Ln)) < 1e-9 * max(1.0, abs(Ln)) and not zero_at_nyquist:
         if not pxs or abs(pxs[-1].hz - nyq) > 1e-9:
             pxs.append(PhaseCrossover(float(nyq), float(-20 * np.log10(abs(Ln)))))

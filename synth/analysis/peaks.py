@@ -211,9 +211,9 @@ def loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, unmodelled: 
     nC, dC = np.atleast_1d(np.asarray(ctrl_num, float)), np.atleast_1d(np.asarray(ctrl_den, float))
     nG, dG = np.atleast_1d(np.asarray(plant_num, float)), np.atleast_1d(np.asarray(plant_den, float))
     numL, denL = np.polymul(nC, nG), np.polymul(dC, dG)
-    char = _aligned_sum(denL, numL)  # the closed-loop characteristic polynomial
+    char = _aligned_sum(denL, numL)  # the closed-loop characteristic polynomial (its roots thicken the grid)
     nyq = 0.5 / Ts
-    f = frequency_grid(Ts, numL, denL, f_min=f_min)
+    f = frequency_grid(Ts, (nC, nG), (dC, dG), f_min=f_min)
     parts = [f]
     for r in np.roots(np.trim_zeros(char, "f")) if np.count_nonzero(char) > 1 else []:
         if r != 0 and np.isfinite(r):
@@ -225,18 +225,19 @@ def loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, unmodelled: 
         # the weight's corners: log |W| bends there, so a peak of |W T| may sit on one
         parts.append(np.array([x for x in (band_top_hz, unmodelled.from_factor * band_top_hz) if f_min < x <= nyq]))
     f = np.unique(np.concatenate(parts))
-    diff_ = _aligned_sum(denL, -numL)
-    noise = np.polymul(nC, dG)
 
-    # on the grid: z and the characteristic polynomial once; between grid points (the refinement): Horner in Python
-    # complex numbers, a scalar at a time (np.polyval's overhead on one point is ten times the arithmetic)
+    # C and G evaluated each on its own and the peaks formed from them (closed_loop_magnitude): the expanded
+    # T = numL / (denL + numL) loses digits near z = 1 (margins.factors). On the grid with np.polyval; between
+    # grid points (the refinement) by Horner in Python complex numbers, a scalar at a time (np.polyval's
+    # overhead on one point is ten times the arithmetic)
     zg = np.exp(2j * np.pi * f * Ts)
     with np.errstate(all="ignore"):
-        cg = np.polyval(char, zg)
-        t_grid = np.abs(np.polyval(numL, zg) / cg)
-        d_grid = 0.5 * np.abs(np.polyval(diff_, zg) / cg)  # |(S - T)/2| = |den_L - num_L| / (2 |char|)
-        n_grid = np.abs(np.polyval(noise, zg) / cg)
-    coef = {k: [complex(c) for c in v] for k, v in (("T", numL), ("D", diff_), ("N", noise), ("char", char))}
+        Cg = np.polyval(nC, zg) / np.polyval(dC, zg)
+        Gg = np.polyval(nG, zg) / np.polyval(dG, zg)
+    t_grid = closed_loop_magnitude("complementary_peak", Cg, Gg)
+    d_grid = closed_loop_magnitude("disk_margin", Cg, Gg)
+    n_grid = closed_loop_magnitude("noise_gain", Cg, Gg)
+    coef = {k: [complex(c) for c in v] for k, v in (("nC", nC), ("dC", dC), ("nG", nG), ("dG", dG))}
 
     def horner(cs, z):
         y = 0j
@@ -247,8 +248,19 @@ def loop_peaks(plant_num, plant_den, ctrl_num, ctrl_den, Ts: float, unmodelled: 
     def ratio(key, scale=1.0):
         def mag(x):
             z = cmath.exp(2j * math.pi * float(x) * Ts)
-            d = horner(coef["char"], z)
-            return scale * abs(horner(coef[key], z) / d) if d != 0 else math.inf
+            dc, dg = horner(coef["dC"], z), horner(coef["dG"], z)
+            if dc == 0 or dg == 0:
+                return math.inf
+            C = horner(coef["nC"], z) / dc
+            L = C * horner(coef["nG"], z) / dg
+            big = abs(L) > 1.0
+            if key == "T":
+                v = 1.0 / (1.0 + 1.0 / L) if big else L / (1.0 + L)
+            elif key == "D":
+                v = (1.0 / L - 1.0) / (1.0 / L + 1.0) if big else (1.0 - L) / (1.0 + L)
+            else:
+                v = 1.0 / (1.0 / C + L / C) if abs(C) > 1.0 else C / (1.0 + L)
+            return scale * abs(v)
         return mag
 
     t_mag = ratio("T")

@@ -1,9 +1,17 @@
 """LQR family: the integrator-augmented discrete LQR with an observer of eq. (5-5).
 
-Plant basis: the controllable canonical realisation of the plant's discrete transfer
-function (:func:`synth.sim.closedloop.tf_to_ss`), x(k+1) = A x + B u, y = C x. With that
+Plant basis (``basis``): by default the controllable canonical realisation of the plant's discrete
+transfer function (:func:`synth.sim.closedloop.tf_to_ss`), x(k+1) = A x + B u, y = C x. With that
 basis Q = 0.001 I, R = 1 on ipmc-position-ct reproduces the published Ki = 0.031286 to
 0.2 % (Section 5.4); Kx depends on the basis, which the dissertation does not state.
+``basis: balanced`` realises a stable plant in its balanced coordinates instead
+(:func:`synth.families.scales.balanced_realisation`). The canonical basis of a plant with poles
+clustered near z = 1 and a small gain is badly scaled (ipmc1-force: C ~ 1e-5 N per state, a state
+~ 3e5 times the input at DC), and Q's definiteness term 1e-9 I is then no longer negligible: it
+weighs the states about 12 times more than q C'C weighs the output (at DC, q = 1.9e7), and the
+controller's matrices span 1e-5..1e6. In balanced coordinates every state carries a share of the input-output energy
+(each Hankel singular value on both gramians), so 1e-9 I is a regulariser again and the
+controller's realisation is well conditioned.
 
 Augmented system (5-5): [x; z](k+1) = [[A, 0], [CA, 1]] [x; z] + [B; CB] u - [0; 1] r,
 z(k) = z(k-1) + y(k) - r(k-1). Control law (5-7): u = -Kx x_hat - Ki z.
@@ -39,7 +47,7 @@ from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, SAT_FACTOR_MAX, Design, EngineOptions, Tightening, default_bound, engine_report,
                    noise_figures, run_engine, user_bound)
-from .scales import plant_scales
+from .scales import balanced_realisation, plant_scales
 
 __all__ = ["LQRConfig", "LQRWeights", "lqr_design", "lqr_gains", "lqr_controller", "lqr_space", "lqr_batch",
            "saturated_mode", "observer_noise", "synthesize", "synthesize_engine", "reference_design"]
@@ -86,6 +94,7 @@ class LQRConfig(StrictModel):
     observer_factor: float | tuple[float, float] = 10.0
     kalman: KalmanNoise | None = None
     anti_windup: float | Literal["auto"] = "auto"
+    basis: Literal["canonical", "balanced"] = "canonical"
     engine: EngineOptions = EngineOptions(population=40, generations=45, local_evaluations=300, local_starts=2)
 
     @model_validator(mode="after")
@@ -101,12 +110,25 @@ class LQRConfig(StrictModel):
         return self
 
 
-def _plant_matrices(problem: DesignProblem):
+def _plant_matrices(problem: DesignProblem, cfg: "LQRConfig | None" = None):
+    """The plant (A, B, C) in the basis the LQR is designed in: ``cfg.basis`` (canonical when None)."""
     G = problem.plant_ss()
     if G.D != 0:
         raise SpecError(f"the lqr family needs a strictly proper plant; {problem.plant.name} has direct feedthrough "
                         f"D = {G.D:.4g}")
-    return G.A, G.B.reshape(-1, 1), G.C.reshape(1, -1)
+    A, B, C = G.A, G.B.reshape(-1, 1), G.C.reshape(1, -1)
+    if cfg is not None and cfg.basis == "balanced":
+        try:
+            A, B, C = balanced_realisation(A, B, C)
+        except ValueError as exc:
+            raise SpecError(f"basis: balanced on {problem.plant.name}: {exc}; use basis: canonical") from None
+    return A, B, C
+
+
+def _basis_text(cfg: "LQRConfig") -> str:
+    if cfg.basis == "balanced":
+        return "balanced realisation of the discrete transfer function (equal diagonal gramians)"
+    return "controllable canonical form of the discrete transfer function"
 
 
 def _Q(weights: LQRWeights, q: float, qi: float, C: np.ndarray) -> np.ndarray:
@@ -211,7 +233,7 @@ def lqr_design(problem: DesignProblem, q: float, qi: float, cfg: LQRConfig, meth
         ``controller`` has states [x_hat (n), z(k-1), r(k-1)]; ``num``/``den`` is the
         feedback part -C_y(z), so L = (num/den) G is the loop broken at the plant input.
     """
-    A, B, C = _plant_matrices(problem)
+    A, B, C = _plant_matrices(problem, cfg)
     if factor is None:
         factor = cfg.observer_factor if not isinstance(cfg.observer_factor, tuple) else cfg.observer_factor[1]
     K, Kx, Ki, L, E, obs_poles, Q, R, Ai, Bi = lqr_gains(A, B, C, q, qi, cfg, factor)
@@ -229,7 +251,7 @@ def lqr_design(problem: DesignProblem, q: float, qi: float, cfg: LQRConfig, meth
               "weights_structure": cfg.weights.structure, "observer": cfg.observer, "observer_factor": float(factor) if cfg.observer == "poles" else None,
               "observer_poles": [[float(p.real), float(p.imag)] for p in obs_poles],
               "controller_poles": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(Ai - Bi @ K)],
-              "Ka": Ka, "plant_basis": "controllable canonical form of the discrete transfer function",
+              "Ka": Ka, "plant_basis": _basis_text(cfg),
               "state_order": "x_hat (n), z(k-1), r(k-1)", **saturated_mode(Ac, aw, Cc),
               "observer_noise": observer_noise(A, C, L, problem.Ts, num, den)}
     return Design("lqr", params, ss, aw, num, den, {}, method)
@@ -345,7 +367,7 @@ def lqr_batch(problem: DesignProblem, cfg: "LQRConfig", X: np.ndarray):
     ``place_poles`` finds too. A Kalman observer, or an observability matrix too ill-conditioned
     for Ackermann, falls back to :func:`lqr_gains` one candidate at a time.
     """
-    A, B, C = _plant_matrices(problem)
+    A, B, C = _plant_matrices(problem, cfg)
     X = np.atleast_2d(X)
     n = A.shape[0]
     m = n + 2
@@ -446,7 +468,7 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
                cache: dict | None = None) -> Design:
     """Choose the weights, observer speed and anti-windup of the LQR by the synthesis engine."""
     cfg: LQRConfig = problem.controller
-    _plant_matrices(problem)
+    _plant_matrices(problem, cfg)
     cache = {} if cache is None else cache
     if "lqr-engine" not in cache:
         cache["lqr-engine"] = synthesize_engine(problem, cfg)

@@ -1,7 +1,8 @@
 """MPC family: linear MPC with hard voltage limits, solved by OSQP every sample.
 
 Model: the plant's discrete state space (controllable canonical form of its transfer
-function) with an output-disturbance state for offset-free tracking,
+function; ``basis: balanced``, its balanced realisation, for a plant whose canonical states are
+badly scaled: see :mod:`synth.families.lqr`) with an output-disturbance state for offset-free tracking,
 [x; d](k+1) = [A 0; 0 1][x; d] + [B; 0] u, y = C x + d, estimated by a steady-state
 Kalman filter in current form (the estimate at k uses y(k)).
 
@@ -67,7 +68,7 @@ from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, Design, EngineOptions, Tightening, default_bound, engine_report, noise_figures,
                    run_engine, user_bound)
-from .scales import plant_scales
+from .scales import balanced_realisation, plant_scales
 
 __all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
            "OSQP_RHO_DEFAULT", "OSQP_RHO_GRID", "choose_osqp_rho", "embedded_law_problems", "qp_error_bound"]
@@ -113,6 +114,11 @@ class MPCConfig(StrictModel):
         default="auto", description="offset-free disturbance the observer estimates: output (a step added to y) or "
                                     "input (a step added to u); auto: input for a plant with a pole at z = 1 (where "
                                     "an output disturbance is not observable), else output")
+    basis: Literal["canonical", "balanced"] = Field(
+        default="canonical", description="the law's plant realisation: the controllable canonical form of the "
+                                         "transfer function, or (a stable plant) its balanced realisation, whose "
+                                         "states are scaled alike (the regularisers 1e-12 I of Q and 1e-10 I of the "
+                                         "observer's process noise are then negligible, as intended)")
     solve_time_budget_ms: float = Field(default=1.0, gt=0)
     osqp_max_iter: int = Field(default=4000, ge=10, le=100000)
     engine: EngineOptions = EngineOptions(population=20, generations=20, local_evaluations=120, local_starts=2)
@@ -632,6 +638,7 @@ def _observer(A, B, C, wd: float, v: float, disturbance: str = "output"):
 
 
 def _plant(problem: DesignProblem):
+    """The plant the law predicts with, in the spec's ``basis`` (the law's A, B, C are in it)."""
     G = problem.plant_ss()
     if G.D != 0:
         raise SpecError(f"the mpc family needs a strictly proper plant; {problem.plant.name} has direct feedthrough")
@@ -640,6 +647,12 @@ def _plant(problem: DesignProblem):
         # disturbance estimate would not converge
         raise SpecError(f"an output disturbance is not observable on {problem.plant.name!r}, which has a pole at "
                         "z = 1: use disturbance_model: input (or auto)")
+    if problem.controller.basis == "balanced":
+        try:
+            A, B, C = balanced_realisation(G.A, G.B, G.C)
+        except ValueError as exc:
+            raise SpecError(f"basis: balanced on {problem.plant.name}: {exc}; use basis: canonical") from None
+        return DiscreteSS(A, B[:, 0], C[0], 0.0)
     return G
 
 

@@ -9,8 +9,58 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.linalg as sla
 
-__all__ = ["plant_scales", "stabilising_p_gains", "dominant_time_constant"]
+__all__ = ["plant_scales", "stabilising_p_gains", "dominant_time_constant", "balanced_realisation"]
+
+
+def balanced_realisation(A, B, C):
+    """The balanced realisation of a stable single-input single-output plant: the same transfer function,
+    states in which the controllability and observability gramians are equal and diagonal.
+
+    Square-root balancing: Wc = Lc Lc', Wo = Lo Lo', Lo' Lc = U S V', T = Lc V S^-1/2, and the new
+    plant is (T^-1 A T, T^-1 B, C T), T^-1 applied by a linear solve so that the map is a similarity
+    to rounding (the transfer function moves by no more than the evaluation's own rounding).
+
+    Parameters
+    ----------
+    A : ndarray
+        (n, n), Schur (every eigenvalue inside the unit circle).
+    B : ndarray
+        (n, 1) or (n,), state per V.
+    C : ndarray
+        (1, n) or (n,), output unit per state.
+
+    Returns
+    -------
+    A, B, C : ndarray
+        (n, n), (n, 1), (1, n): the balanced plant; each state's gramian entry is a Hankel singular value
+        (output unit times V).
+
+    Raises
+    ------
+    ValueError
+        When the plant is not stable or a gramian is not positive definite (an uncontrollable or
+        unobservable mode: no balanced realisation of that order).
+    """
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    b = np.asarray(B, float).reshape(n)
+    c = np.asarray(C, float).reshape(n)
+    if n == 0 or not np.max(np.abs(np.linalg.eigvals(A))) < 1.0 - 1e-9:
+        raise ValueError("a balanced realisation needs a stable plant (every pole inside the unit circle)")
+    Wc = sla.solve_discrete_lyapunov(A, np.outer(b, b))
+    Wo = sla.solve_discrete_lyapunov(A.T, np.outer(c, c))
+    try:
+        Lc = np.linalg.cholesky(0.5 * (Wc + Wc.T))
+        Lo = np.linalg.cholesky(0.5 * (Wo + Wo.T))
+    except np.linalg.LinAlgError:
+        raise ValueError("a gramian is not positive definite (a pole-zero cancellation?)") from None
+    U, S, Vt = np.linalg.svd(Lo.T @ Lc)
+    if not S[-1] > 0:
+        raise ValueError("a Hankel singular value is zero (a pole-zero cancellation?)")
+    T = Lc @ Vt.T @ np.diag(S ** -0.5)
+    return np.linalg.solve(T, A @ T), np.linalg.solve(T, b).reshape(n, 1), (c @ T).reshape(1, n)
 
 
 def dominant_time_constant(problem) -> float:

@@ -35,7 +35,11 @@ def test_against_python_control(name):
     assert k.disk_margin_alpha == pytest.approx(dm, rel=1e-6) and k.disk_margin_alpha <= dm * (1 + 1e-9)
     assert k.disk_margin_deg == pytest.approx(dpm, rel=1e-6)
     assert k.disk_margin_gain_db[1] == pytest.approx(dgm, rel=1e-6) and k.disk_margin_gain_db[0] == -k.disk_margin_gain_db[1]
-    T = np.abs(control.feedback(L, 1)(np.exp(2j * np.pi * f * p.Ts)))
+    # T from C and G each evaluated by python-control: feedback(L, 1) expands C G into one polynomial, which on
+    # ipmc1-position-pid's loop near its Mt loses 2.8e-9 of |T| (exact rational arithmetic), more than the 1e-9 below
+    zf = np.exp(2j * np.pi * f * p.Ts)
+    Lz = control.tf(num, den, p.Ts)(zf) * control.tf(p.num, p.den, p.Ts)(zf)
+    T = np.abs(Lz / (1 + Lz))
     assert k.complementary_peak == pytest.approx(T.max(), rel=1e-6) and k.complementary_peak >= T.max() * (1 - 1e-9)
     C = control.tf(num, den, p.Ts)
     CS = np.abs(control.feedback(C, control.tf(p.num, p.den, p.Ts))(np.exp(2j * np.pi * f * p.Ts)))

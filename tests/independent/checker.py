@@ -1265,7 +1265,7 @@ def _local_maxima(v: np.ndarray) -> np.ndarray:
     return idx[np.argsort(-v[idx], kind="stable")]
 
 
-def loop_margins(numL, denL, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e-6) -> dict:
+def loop_margins(numL, denL, Ts: float, band_hz=(0.0, math.inf), f_min: float = 1e-6, parts=None) -> dict:
     """Every gain and phase crossover of L(z) = numL/denL on (f_min, Nyquist], Ms and the top of |L| >= 1.
 
     Crossovers are sign changes of log|L| (gain) and of Im L with Re L < 0 (phase) on a dense grid
@@ -1295,6 +1295,13 @@ def loop_margins(numL, denL, Ts: float, band_hz=(0.0, math.inf), f_min: float = 
         Identified band, Hz (for ``in_band``).
     f_min : float
         Lowest frequency searched, Hz.
+    parts : sequence of (num, den), optional
+        Factors whose product is L (the controller's C and the plant's G): L is then evaluated as the
+        product of their values, numL/denL only placing the grid.  The expanded product of two
+        polynomials with roots clustered near z = 1 is conditioned like the product of their
+        conditions (ipmc1-force's LQR at its crossover: 3.5e9, against 1.1e5 and 3.2e4 for C and G), so
+        evaluated in double it gives |L| to ~4e-8 and the phase margin to ~2e-6 deg, above the 1e-6 deg
+        at which margins are compared; factor by factor, to ~1e-11.
 
     Returns
     -------
@@ -1309,29 +1316,40 @@ def loop_margins(numL, denL, Ts: float, band_hz=(0.0, math.inf), f_min: float = 
     """
     numL = np.asarray(numL, float)
     denL = np.asarray(denL, float)
-    key = (numL.tobytes(), denL.tobytes(), float(Ts), tuple(float(b) for b in band_hz), float(f_min))
+    parts = None if parts is None else tuple((np.asarray(n_, float), np.asarray(d_, float)) for n_, d_ in parts)
+    key = (numL.tobytes(), denL.tobytes(), float(Ts), tuple(float(b) for b in band_hz), float(f_min),
+           None if parts is None else tuple((n_.tobytes(), d_.tobytes()) for n_, d_ in parts))
     hit = _MARGIN_CACHE.get(key)
     if hit is None:
         if len(_MARGIN_CACHE) > 4000:
             _MARGIN_CACHE.clear()
-        hit = _MARGIN_CACHE[key] = _loop_margins(numL, denL, Ts, band_hz, f_min)
+        hit = _MARGIN_CACHE[key] = _loop_margins(numL, denL, Ts, band_hz, f_min, parts)
     return copy.deepcopy(hit)
 
 
 _MARGIN_CACHE: dict = {}     # loop_margins is a pure function of its arguments: cached per process
 
 
-def _loop_margins(numL: np.ndarray, denL: np.ndarray, Ts: float, band_hz, f_min: float) -> dict:
+def _parts_resp(parts, z) -> np.ndarray:
+    """The product of the factors' values num_i(z) / den_i(z)."""
+    out = np.ones(np.shape(z), complex)
+    for n_, d_ in parts:
+        out = out * polyresp(n_, d_, z)
+    return out
+
+
+def _loop_margins(numL: np.ndarray, denL: np.ndarray, Ts: float, band_hz, f_min: float, parts=None) -> dict:
     from scipy.optimize import brentq, minimize_scalar
     nyq = 0.5 / Ts
+    parts = ((numL, denL),) if parts is None else parts
     f = _dense_grid(Ts, numL, denL, f_min, extra_roots=_closed_loop_roots(numL, denL))
     z = np.exp(2j * math.pi * f * Ts)
     z[f == nyq] = -1.0 + 0j
-    L = polyresp(numL, denL, z)
+    L = _parts_resp(parts, z)
 
     def Lf(x):
         zz = -1.0 + 0j if x >= nyq else np.exp(2j * math.pi * x * Ts)
-        return complex(polyresp(numL, denL, np.array([zz]))[0])
+        return complex(_parts_resp(parts, np.array([zz]))[0])
 
     def logabs(x):
         a = abs(Lf(x))
@@ -1378,7 +1396,7 @@ def _loop_margins(numL: np.ndarray, denL: np.ndarray, Ts: float, band_hz, f_min:
         Lp = Lf(fp)
         if Lp.real < 0:
             px.append({"hz": float(fp), "gain_margin_db": float(-20 * math.log10(abs(Lp)))})
-    Ln = complex(polyresp(numL, denL, np.array([-1.0 + 0j]))[0])
+    Ln = complex(_parts_resp(parts, np.array([-1.0 + 0j]))[0])
     den_m1 = abs(float(np.polyval(denL, -1.0)))
     pole_at_nyquist = den_m1 <= 1e-12 * float(np.sum(np.abs(denL)))   # e.g. a Tustin derivative's z = -1
     if np.isfinite(Ln) and Ln.real < 0 and not pole_at_nyquist:
@@ -3195,7 +3213,8 @@ def loop_requirements(pm: PlantModel, ctrl: Controller, c: dict, spec: SpecData,
     lim = spec.limits
     mg = None
     if need_margins or any(lim.get(k) is not None for k, _ in LOOP_REQ_KEYS.values()):
-        mg = loop_margins(numL, denL, pm.Ts, pm.band_hz)
+        # L = C G evaluated factor by factor (loop_margins, ``parts``)
+        mg = loop_margins(numL, denL, pm.Ts, pm.band_hz, parts=((c["num"], c["den"]), (pm.num, pm.den)))
     reqs = {"closed_loop_stable": (pmax, 1.0, "max", stable)}
     if lim.get("phase_margin_min") is not None:
         v = mg["min_abs_phase_margin_deg"]

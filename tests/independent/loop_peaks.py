@@ -13,8 +13,9 @@ given). Definitions (README, "Requirements, by definition"), with L = C G, C the
 * ``unmodelled_dynamics``: max |W T| with |W(f)| = in_band up to the top f_b of the plant's identified
   band, beyond from ``from`` x f_b, log |W| linear in log f between; met when < 1 (strict).
 
-Each function is the ratio of two polynomials over den_C den_G + num_C num_G, evaluated at
-z = exp(j 2 pi f Ts) (z = -1 exactly at Nyquist), on a grid of its own: 20000 log-spaced and 20000
+Each function is formed from C(z) and G(z), each evaluated as the ratio of its own polynomials at
+z = exp(j 2 pi f Ts) (z = -1 exactly at Nyquist; not the expanded products, which near z = 1 lose the
+product of the two conditions), on a grid of its own: 20000 log-spaced and 20000
 linear points to Nyquist, thickened (1001 points over +/- 25 bandwidths) around every root of the
 loop's and the closed loop's polynomials within 0.3 of the unit circle and at the weight's two
 corners; the 12 largest local maxima are refined by bounded scalar maximisation (scipy, xatol 1e-12 Hz).
@@ -143,17 +144,37 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
     corners = [] if weight is None else [x for x in (band_top_hz, weight[2] * band_top_hz) if 0 < x <= nyq]
     f = _grid(Ts, (numL, denL, char), corners)
 
-    def over_char(p, scale=1.0):
+    # C and G evaluated each on its own: the expanded numL / (denL + numL) is conditioned like the product of
+    # their conditions near z = 1 (ipmc1-force's loops lose ~4e-8 of |T| in double that way, ~1e-11 factor by factor)
+    def cg(x):
+        z = np.exp(2j * math.pi * x * Ts)
+        z = np.where(x >= nyq, -1.0 + 0j, z)
+        with np.errstate(all="ignore"):
+            C = np.polyval(nC, z) / np.polyval(dC, z)
+            G = np.polyval(nG, z) / np.polyval(dG, z)
+            return C, G, C * G
+
+    def of_loop(kind, scale=1.0):
         def g(x):
-            z = np.exp(2j * math.pi * x * Ts)
-            z = np.where(x >= nyq, -1.0 + 0j, z)
+            C, G, L = cg(x)
             with np.errstate(all="ignore"):
-                return scale * np.abs(np.polyval(p, z) / np.polyval(char, z))
+                if kind == "T":
+                    v = L / (1.0 + L)
+                elif kind == "D":
+                    v = (1.0 - L) / (1.0 + L)
+                else:
+                    v = C / (1.0 + L)
+                # |L| or |C| infinite (a pole on the circle): the limits 1, 1 and 1/|G|
+                lim = {"T": 1.0, "D": 1.0}.get(kind)
+                v = np.abs(v)
+                bad = ~np.isfinite(v)
+                if np.any(bad):
+                    v = np.where(bad, lim if lim is not None else 1.0 / np.abs(G), v)
+            return scale * v
         return g
 
-    T = over_char(numL)
-    funs = {"complementary_peak": T, "disk_margin": over_char(_padd(denL, -numL), 0.5),
-            "noise_gain": over_char(np.convolve(nC, dG))}
+    T = of_loop("T")
+    funs = {"complementary_peak": T, "disk_margin": of_loop("D", 0.5), "noise_gain": of_loop("N")}
     res = {}
     res["complementary_peak"], res["complementary_peak_hz"] = _maximum(T, f)
     half, res["disk_margin_hz"] = _maximum(funs["disk_margin"], f)
