@@ -1,19 +1,18 @@
-# The three-finger gripper's pick-and-place with the position LQRs and the force LQRs committed so far (Figs. 6-10
-# and 6-14): fingers 2 and 3 run every loop on an LQR, finger 1's force loop its PID.
+# The three-finger gripper's pick-and-place with every loop of every finger on its committed LQR (Figs. 6-10
+# and 6-14).
 # Object surfaces at 0.20/0.20/0.15 mm keep the contact voltage low enough that 1 mN stays within +/-3 V
 # (finger 3: 0.918e-3 N/V, so 1 mN needs about 1.1 V above the contact voltage).
 description: >-
   The pick-and-place of gripper-pick-and-place.yaml with each finger's committed position LQR
   (specs/ipmc<N>-position-lqr.yaml) in the approach and the retract, and in touch, grasp, hold and
-  unload the force LQRs of fingers 2 and 3 (specs/ipmc<N>-force-lqr.yaml) and finger 1's force PID
-  (its force LQR is not committed yet: see the README). Switches are bumpless: the incoming
+  unload each finger's force LQR (specs/ipmc<N>-force-lqr.yaml). Switches are bumpless: the incoming
   controller starts at the state whose first output is the previous applied voltage.
 kind: gripper-sequence
 fingers:   # per finger: its two models, and the spec of each loop whose committed controller it runs
   - name: finger1
     plants: {position: ipmc1-position, force: ipmc1-force}
     position_spec: specs/ipmc1-position-lqr.yaml
-    force_spec: specs/ipmc1-force-pid.yaml   # specs/ipmc1-force-lqr.yaml once committed
+    force_spec: specs/ipmc1-force-lqr.yaml
     object_at: 0.20 mm
   - name: finger2
     plants: {position: ipmc2-position, force: ipmc2-force}

@@ -75,8 +75,8 @@ def test_spec_given_to_sequence_says_what_to_run(tmp_path, capsys):
 
 
 # --- any family, per finger and per loop --------------------------------------------------------------------
-FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr-position.yaml",
-               "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc-position.yaml"}
+FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr.yaml",
+               "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc.yaml"}
 
 
 @pytest.fixture(scope="module")
@@ -87,24 +87,24 @@ def family_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("fam", ["lqr", "mpc"])
-def test_position_lqrs_or_mpcs_with_force_lqrs_or_pids_pass_with_bumpless_switches(family_runs, fam):
+def test_all_lqr_and_all_mpc_sequences_pass_with_bumpless_switches(family_runs, fam):
     code, certs = family_runs
     cert = certs[fam]
     assert code == 0 and cert["passed"], [(f["name"], [r["name"] for r in f["requirements"] if not r["passed"]])
                                           for f in cert["fingers"]]
     for i, f in enumerate(cert["fingers"], 1):
-        force = fam if i > 1 else "pid"  # fingers 2 and 3: every loop an LQR, or every loop an MPC
+        force = fam  # every loop of every finger an LQR, or every loop an MPC
         assert (f["position_family"], f["force_family"]) == (fam, force)
         assert f["position_controller"].endswith(f"ipmc{i}-position-{fam}.json")
         assert f["force_controller"].endswith(f"ipmc{i}-force-{force}.json")
         sw = f["metrics"]["switches"]
         assert [(s["from_family"], s["to_family"]) for s in sw] == [(fam, force), (force, fam)]
-        # into the force PID (its integrator) and back into the LQR (integrator, observer) or the MPC (disturbance
-        # estimate, plan): a linear law, unsaturated, takes over to rounding
+        # into the force loop and back into the position loop, each an LQR (integrator, observer) or an MPC
+        # (disturbance estimate, plan): a linear law, unsaturated, takes over to rounding
         assert f["metrics"]["switch_jump_max_V"] < 1e-9
         assert all(r["passed"] for r in f["requirements"] if r["name"] == "switch.voltage_jump")
         if fam == "mpc":
-            assert set(f["metrics"]["qp"]) == ({"position", "force"} if i > 1 else {"position"})
+            assert set(f["metrics"]["qp"]) == {"position", "force"}
 
 
 def _bad(tmp_path, capsys, edit, controllers=ROOT / "controllers"):
