@@ -208,7 +208,7 @@ def load_plant(name_or_path: str | Path) -> PlantModel:
 
 def compile(spec: SpecFile | str | Path, out_dir: str | Path | None = None,  # noqa: A001 (the issue's name)
             controllers_dir: str | Path | None = None, relock: bool = False, physical_limit: bool = True,
-            report: bool = False, log=lambda s: None) -> CompileResult:
+            report: bool = False, log=lambda s: None, resolve: bool = False) -> CompileResult:
     """Design, verify and certify a spec; writes nothing unless asked.
 
     Parameters
@@ -222,6 +222,9 @@ def compile(spec: SpecFile | str | Path, out_dir: str | Path | None = None,  # n
         (see :mod:`synth.lock`); only with ``out_dir``.
     relock : bool
         Rewrite the lock even when the committed one still holds.
+    resolve : bool
+        Design afresh even when the committed lock is up to date (spec and plants unchanged, the
+        design re-verified), and compare; by default such a lock is re-verified and kept unsolved.
     physical_limit : bool
         Bound every step's settling by the physical-limit LP.
     """
@@ -235,7 +238,7 @@ def compile(spec: SpecFile | str | Path, out_dir: str | Path | None = None,  # n
             raise InputError("compile: a controllers_dir needs an out_dir (the lock is written with the outputs)")
         lock = read_lock(Path(controllers_dir) / f"{sf.path.stem}.json")
     outcome = solve_problem(sf.problem, log, physical_limit, None, load_limit_cache(controllers_dir), report and
-                            out_dir is not None, lock, relock)
+                            out_dir is not None, lock, relock, resolve)
     where = None
     if out_dir is not None:
         res = write_compiled(sf.path, sf.problem, outcome, out_dir, controllers_dir, report)

@@ -183,11 +183,11 @@ def _fmt(x, nd=3):
 def _solve_task(task):
     """Worker side of a batch compile: solve one loaded problem (no files read or written)."""
     from .pipeline import solve_problem
-    stem, problem, physical_limit, limit_cache, figures, lock, relock = task
+    stem, problem, physical_limit, limit_cache, figures, lock, relock, resolve = task
     try:
         return solve_problem(problem, log=lambda s: print(f"{stem}: {s.strip()}", file=sys.stderr),
                              physical_limit=physical_limit, limit_cache=limit_cache, figures=figures,
-                             lock=lock, relock=relock)
+                             lock=lock, relock=relock, resolve=resolve)
     except InputError as exc:  # located input errors travel back as values, not as a crashed batch
         return exc
 
@@ -230,7 +230,8 @@ def _results(args):
                     loaded.append((spec, pr))
                     stem = Path(spec).stem
                     lock = None if controllers is None else read_lock(Path(controllers) / f"{stem}.json")
-                    yield stem, pr, not args.no_physical_limit, cache, not args.no_report, lock, args.relock
+                    yield (stem, pr, not args.no_physical_limit, cache, not args.no_report, lock, args.relock,
+                           args.resolve)
 
             outcomes = iter(ex.map(_solve_task, tasks()))
             for spec, pr in loaded:
@@ -266,10 +267,12 @@ def cmd_compile(args) -> int:
         c = res.certificate
         summ = c["verification"]["summary"]
         verdict = "PASS" if res.passed else ("INFEASIBLE (as expected)" if res.expected_infeasible_ok else "FAIL")
-        solve_s = c.get("timing", {}).get("solve_s") or 0.0
+        timing = c.get("timing", {})
+        solve_s = timing.get("solve_s") or 0.0
+        took = (f"up to date, verified {timing['verify_s']:.2f} s" if "verify_s" in timing else f"solve {solve_s:.2f} s")
         print(f"{spec}: {verdict}  settling {_fmt(summ['settling_time_s_worst'])} s, overshoot "
               f"{_fmt(summ['overshoot_pct_worst'])} %, rise {_fmt(summ['rise_time_s_worst'])} s, PM "
-              f"{_fmt(summ['phase_margin_deg_worst'])} deg, |u| <= {_fmt(summ['u_peak_V'])} V, solve {solve_s:.2f} s")
+              f"{_fmt(summ['phase_margin_deg_worst'])} deg, |u| <= {_fmt(summ['u_peak_V'])} V, {took}")
         for m in res.messages:
             print(f"  {'diagnosis' if res.expected_infeasible_ok else 'not met'}: {m}")
         ua = c.get("output_unit_assumption")
@@ -600,6 +603,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--no-lock", action="store_true", help="do not write the lock certificate")
     a.add_argument("--relock", action="store_true",
                    help="write the fresh design's lock even when the committed one still holds")
+    a.add_argument("--resolve", action="store_true",
+                   help="design afresh even when the committed lock is up to date, and compare (engine regressions)")
     a.add_argument("--json", action="store_true", help="print the summary as JSON")
     a.add_argument("--jobs", "-j", type=int, default=None,
                    help="compile specs in parallel on this many local processes (default: [tool.synth] jobs, else 1)")

@@ -21,13 +21,15 @@ from .diagnosis import (PROOFS, apply_proofs, diagnose_conflicts, entailed, fail
 from .families import get_family
 from .families.base import Tightening
 from .jsonio import dumps, to_plain
-from .lock import LockCheck, LockDecision, check_locked, decide_lock, read_lock, refreshed_certificate, verify_locked
+from .certificate import CERTIFICATE_FORMAT
+from .lock import (LockCheck, LockDecision, check_certificate, check_locked, decide_lock, read_lock,
+                   refreshed_certificate, verify_locked)
 from .problem import DesignProblem
 from .report.outputs import CompileResult, write_compiled
 from .spec.load import load_problem
 from .synthesis import design_and_verify
 from .verify.montecarlo import verify_uncertainty
-from .verify.verifier import verify
+from .verify.verifier import objective_value, verify
 
 __all__ = ["SolveOutcome", "solve_problem", "compile_spec", "CompileResult", "write_compiled", "LockCheck",
            "check_locked", "verify_locked"]
@@ -47,7 +49,7 @@ class SolveOutcome:
 
 def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bool = True,
                   executor=None, limit_cache: dict | None = None, figures: bool = False,
-                  lock: tuple | None = None, relock: bool = False) -> SolveOutcome:
+                  lock: tuple | None = None, relock: bool = False, resolve: bool = True) -> SolveOutcome:
     """Design, verify, diagnose and certify one problem; pure (reads and writes no files).
 
     This is the unit of work a batch compile ships to a process pool or a Dask worker.
@@ -57,8 +59,15 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
     or None, error or None)``; when given, :func:`synth.lock.decide_lock` decides whether the
     fresh design replaces it, and when the lock is kept the outcome is the committed design,
     re-verified (its CSVs and plots), so that ``build/`` and the lock always agree.
+    ``resolve`` False: a committed lock that is up to date (spec and plants unchanged, the design
+    re-verified) is kept without designing afresh (:func:`up_to_date_outcome`); only a stale or failing
+    lock, or none, is re-solved.
     """
     t0 = time.perf_counter()
+    if lock is not None and lock[0] is not None and not relock and not resolve:
+        kept = up_to_date_outcome(problem, lock[0], figures, t0)
+        if kept is not None:
+            return kept
     proofs = reachability_proofs(problem)
     for d in proofs:
         log("  infeasible: " + d["message"])
@@ -128,6 +137,36 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
     return SolveOutcome(cert, trajectories, messages, drawn, decision, fresh)
 
 
+def up_to_date_outcome(problem: DesignProblem, committed: dict, figures: bool = False,
+                       t0: float | None = None) -> SolveOutcome | None:
+    """The committed design as the outcome of a compile that does not re-solve, or None when the lock is not
+    up to date (stale hashes, or it no longer verifies: then the caller designs afresh).
+
+    The lock is re-verified exactly as ``synth verify`` does (:func:`synth.lock.check_certificate`); a lock of
+    an older certificate format is refreshed (its design kept, its derived sections re-derived), any other
+    kept byte for byte. No engine runs, so no engine regression can be reported: ``synth compile --resolve``
+    designs afresh and compares.
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    check = check_certificate(problem, committed)
+    if not check.ok:
+        return None
+    action = "keep" if committed.get("certificate_format", 1) >= CERTIFICATE_FORMAT else "refresh"
+    dec = LockDecision(action, "up to date: spec and plants unchanged and the committed design re-verified; not "
+                       "re-solved (synth compile --resolve designs afresh and compares)",
+                       committed_objective=objective_value(problem, check.verification), check=check)
+    base = committed if action == "keep" else refreshed_certificate(problem, committed, check)
+    stub = {"timing": {"verify_s": time.perf_counter() - t0, "wall_s": time.perf_counter() - t0},
+            "versions": numerical_versions()}
+    cert, trajectories, messages = _kept(base, dec, stub)
+    cert["lock"] = to_plain(dec.to_dict())
+    drawn = None
+    if figures:
+        from .report.plots import render_plots
+        drawn = render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
+    return SolveOutcome(cert, trajectories, messages, drawn, dec, None)
+
+
 def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
     """The committed design as this compile's outcome: its certificate with this run's build-only fields,
     the re-verified trajectories, and the messages of its verdict."""
@@ -141,7 +180,7 @@ def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
 
 def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_dir: str | Path | None = "controllers",
                  log=lambda s: None, report: bool = True, physical_limit: bool = True,
-                 executor=None, relock: bool = False) -> CompileResult:
+                 executor=None, relock: bool = False, resolve: bool = False) -> CompileResult:
     """Compile one spec: design, verify, and write ``out_dir/<stem>/`` and the lock certificate.
 
     ``report`` writes plots and HTML/Markdown; ``physical_limit`` adds the LP bound on
@@ -153,7 +192,8 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     is ``pass`` or ``infeasible_as_expected``, so a failed compile never replaces the last
     good controller; a committed lock that still holds is kept byte for byte unless the
     fresh design is better by more than :data:`synth.lock.LOCK_MARGIN` or ``relock`` is set
-    (:func:`synth.lock.decide_lock`).
+    (:func:`synth.lock.decide_lock`). An up-to-date lock is re-verified and kept without designing
+    afresh unless ``resolve`` is set (then the fresh design is compared with it).
 
     Returns
     -------
@@ -162,5 +202,5 @@ def compile_spec(path: str | Path, out_dir: str | Path = "build", controllers_di
     problem = load_problem(path)
     lock = read_lock(Path(controllers_dir) / f"{Path(path).stem}.json") if controllers_dir is not None else None
     outcome = solve_problem(problem, log, physical_limit, executor, load_limit_cache(controllers_dir), report,
-                            lock, relock)
+                            lock, relock, resolve)
     return write_compiled(path, problem, outcome, out_dir, controllers_dir, report)

@@ -96,6 +96,28 @@ def test_compile_twice_writes_the_same_lock_byte_for_byte(small, tmp_path):
         json.loads(f.read_text(), parse_constant=lambda c: pytest.fail(f"{f}: non-JSON constant {c}"))
 
 
+def test_an_up_to_date_lock_is_verified_not_resolved_unless_asked(small, tmp_path):
+    """A second compile against the first one's lock re-verifies it and keeps it without running the engine;
+    ``resolve`` designs afresh and compares (the fresh objective is recorded)."""
+    _, d = small
+    ctl = tmp_path / "c"
+    ctl.mkdir()
+    (ctl / "small-pid.json").write_bytes((d / "controllers" / "small-pid.json").read_bytes())
+    kept = compile_spec("tests/data/small-pid.yaml", tmp_path / "b", ctl, report=False)
+    c = kept.certificate
+    assert c["lock"]["action"] == "keep" and c["lock"]["reason"].startswith("up to date")
+    assert c["lock"]["fresh_objective"] is None and "solve_s" not in c["timing"] and c["timing"]["verify_s"] > 0
+    assert (ctl / "small-pid.json").read_bytes() == (d / "controllers" / "small-pid.json").read_bytes()
+    again = compile_spec("tests/data/small-pid.yaml", tmp_path / "b2", ctl, report=False, resolve=True).certificate
+    assert again["lock"]["action"] == "keep" and again["lock"]["fresh_objective"] is not None
+    # a lock that no longer verifies is re-solved even without resolve
+    broken = json.loads((ctl / "small-pid.json").read_text())
+    broken["verification"]["scenarios"][0]["requirements"][0]["value"] *= 1.5
+    (ctl / "small-pid.json").write_text(json.dumps(broken))
+    redone = compile_spec("tests/data/small-pid.yaml", tmp_path / "b3", ctl, report=False).certificate
+    assert redone["lock"]["action"] == "write" and "no longer holds" in redone["lock"]["reason"]
+
+
 def test_failed_compile_keeps_last_good_certificate(tmp_path, capsys):
     ctl = tmp_path / "controllers"
     ctl.mkdir()
