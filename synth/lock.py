@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .certificate import CERTIFICATE_FORMAT, design_from_certificate, read_certificate, summary_of
@@ -104,6 +104,10 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
     msgs = stale_reasons(problem, cert)
     if msgs:
         return LockCheck(False, msgs, None, cert)
+    problem, missing = with_joined_pool(problem, cert)
+    if missing:
+        return LockCheck(False, [f"design-pool member {n} that joined synthesis is not in the spec's pool: recompile"
+                                 for n in missing[:3]], None, cert)
     design = design_from_certificate(cert, problem)
     ver = verify(problem, design) if ver is None else ver
     cache = {e["key"]: e for e in cert.get("verification", {}).get("physical_limit", {}).get("entries", [])}
@@ -137,6 +141,22 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
             msgs += _gain_interval_changes(rep, u0)
     return LockCheck(not msgs, msgs, ver, cert, why, unc)
+
+
+def with_joined_pool(problem: DesignProblem, cert: dict) -> tuple:
+    """``problem`` with the design-pool members the certificate says joined synthesis (in its order), and the
+    names it lists that the spec's pools do not hold."""
+    names = [n for u in (cert.get("verification") or {}).get("uncertainty") or []
+             for n in (u.get("design_pool") or {}).get("joined_synthesis") or []]
+    have = {m.name for m in problem.design_members}
+    names = [n for n in names if n not in have]
+    if not names:
+        return problem, []
+    pool = {m.name: m for us in problem.uncertainty for m in us.pool}
+    missing = [n for n in names if n not in pool]
+    if missing:
+        return problem, missing
+    return replace(problem, design_members=tuple(problem.design_members) + tuple(pool[n] for n in names)), []
 
 
 def _gain_interval_changes(rep: dict, recorded: dict) -> list:

@@ -77,7 +77,10 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
     bounds = step_bounds(problem, limit_cache, log=log) if bound_first else {}
     proofs += settling_proofs(problem, bounds)
     excused, unreachable = entailed(problem, proofs)
-    design, ver, history = design_and_verify(replace(problem, excused=excused, unreachable_steps=unreachable), log)
+    design, ver, history, solved = design_and_verify(replace(problem, excused=excused, unreachable_steps=unreachable),
+                                                     log)
+    # the pool members that joined synthesis are design members of the certificate from here on
+    problem = replace(problem, design_members=solved.design_members)
     if not bound_first:
         failed = failed_settling(ver)
         if failed:

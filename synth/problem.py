@@ -82,6 +82,7 @@ class UncertaintySample:
     of: str
     members: tuple
     base: Plant | None = None  # the plant the members perturb
+    pool: tuple = ()  # design-stream members after the design samples: screened after each design (design_pool)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,10 @@ from .problem import DesignProblem
 from .requirements import BY_NAME
 from .verify.verifier import Verification, passes_unexcused, verify
 
-__all__ = ["design_and_verify"]
+__all__ = ["design_and_verify", "POOL_ROUNDS", "POOL_JOIN"]
+
+POOL_ROUNDS = 3  # at most this many re-solves with failing design-pool members added
+POOL_JOIN = 4    # at most this many failing pool members per set join synthesis each round (the worst first)
 
 
 def _worst_settling(ver: Verification) -> float:
@@ -43,8 +46,27 @@ def _tighten(t: Tightening, ver: Verification) -> Tightening:
     return replace(t, round=t.round + 1, **kw)
 
 
+def _failing_pool_members(problem: DesignProblem, design) -> list:
+    """The design-pool members (not yet in synthesis) that ``design`` fails, the worst first, at most
+    :data:`POOL_JOIN` per set."""
+    from .verify.montecarlo import controller_part, verify_members  # the Monte-Carlo layer, only with a pool
+    inside = {m.name for m in problem.design_members}
+    out = []
+    for us in problem.uncertainty:
+        pool = [m for m in us.pool if m.name not in inside]
+        if not pool:
+            continue
+        rows = verify_members(problem, controller_part(problem, design), pool)
+        bad = sorted((r["worst_relative_slack"], i) for i, r in enumerate(rows) if not r["passed"])
+        out += [pool[i] for _, i in bad[:POOL_JOIN]]
+    return out
+
+
 def design_and_verify(problem: DesignProblem, log=lambda s: None):
     """Synthesize with the spec's family, verify exactly, and refine a bounded number of times.
+
+    With a ``design_pool`` on an uncertainty set, each design is screened on the pool's members, and
+    the ones it fails join the design members for another solve (at most :data:`POOL_ROUNDS`).
 
     Returns
     -------
@@ -52,6 +74,8 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     verification : Verification
     history : list of dict
         One entry per solve: what was tightened, solver status, verdict.
+    problem : DesignProblem
+        The problem solved last: ``problem`` with the pool members that joined synthesis.
     """
     fam = get_family(problem.controller.family)
     cfg = problem.controller
@@ -61,6 +85,17 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     design = fam.synthesize(problem, t, cache=cache)
     design, ver = _choose(problem, design)
     history.append(_round_entry("initial", t, design, ver))
+    for k in range(POOL_ROUNDS if any(us.pool for us in problem.uncertainty) else 0):
+        joining = _failing_pool_members(problem, design)
+        if not joining:
+            break
+        log(f"  design pool, round {k + 1}: {len(joining)} member(s) the design fails join synthesis: "
+            + ", ".join(m.name for m in joining))
+        problem = replace(problem, design_members=tuple(problem.design_members) + tuple(joining))
+        d2 = fam.synthesize(problem, t, cache={})
+        d2, v2 = _choose(problem, d2)
+        history.append(_round_entry(f"pool {k + 1} (+{len(joining)} members)", t, d2, v2))
+        design, ver = d2, v2  # the problem grew: the new design is the one that holds on it
     # an exact search already verified every candidate it tried: tightening a surrogate has nothing to act on
     exact = design.method in ("search", "engine")
     for _ in range(0 if exact else getattr(cfg, "max_refinements", 3)):
@@ -93,7 +128,7 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
                 design, ver, t = d2, v2, t2
             else:
                 lo = target
-    return design, ver, history
+    return design, ver, history, problem
 
 
 def _choose(problem: DesignProblem, design):

@@ -320,7 +320,13 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list, delay: int = 0):
                             position_of(data, key + ("form",), spath))
         amount = None if u.amount is None else u.amount / 100.0
         members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits, form=u.form)
-        sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base))
+        pool = ()
+        if u.design_pool:
+            # the same design stream as the design samples: member d<i> is the i-th draw either way
+            drawn = perturbed_plants(base, u.perturb, u.design_samples + u.design_pool, u.seed, amount=amount,
+                                     digits=u.digits, stream="design", form=u.form)
+            pool = tuple(drawn[u.design_samples:])
+        sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base, pool))
         if u.design_corners:
             from ..plant.uncertainty import corner_plants
             design.extend(corner_plants(base, u.perturb, amount))

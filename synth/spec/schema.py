@@ -286,7 +286,9 @@ class UncertaintySet(StrictModel):
     coefficient boxes, discretised as the plant file says). ``of`` names the perturbed plant
     (default: the spec's nominal plant). ``design_corners`` adds the set's two extremes to
     synthesis (for ``gain`` and ``pole_radius``). ``design_samples`` further members join the named
-    plants in synthesis; they are drawn from a stream of the seed of their own, so the
+    plants in synthesis; ``design_pool`` more from the same stream are screened after each
+    design, and those it fails join synthesis for another solve (cutting planes: the set's
+    hard members found where the corners do not bound it); all are drawn from a stream of the seed of their own, so the
     ``samples`` members that verification counts (and reports with the fraction passing and
     its one-sided Clopper-Pearson lower bound at ``confidence``) are independent of them. With
     ``min_pass_fraction`` that lower bound becomes a requirement. Fractions are written with
@@ -305,6 +307,9 @@ class UncertaintySet(StrictModel):
     design_samples: int = Field(default=0, ge=0, le=50)
     design_corners: bool = Field(default=False, description="gain, pole_radius, time_constant: the two extreme members "
                                  "(factor 1 - amount and 1 + amount) join synthesis too")
+    design_pool: int = Field(default=0, ge=0, le=500, description="further members of the design stream, after the "
+                             "design_samples: after each design the pool members it fails join synthesis (worst "
+                             "first, a few per round) and the spec is solved again, a bounded number of rounds")
     confidence: Percent = 95.0
     min_pass_fraction: Percent | None = None
 

@@ -215,15 +215,28 @@ def uncertainty_report(label: str, of: str, config, members: list) -> dict:
     return rep
 
 
+def controller_part(problem: DesignProblem, design: Design) -> dict:
+    """The controller and method entries of a certificate, as :func:`verify_members` takes them."""
+    return {"controller": controller_entry(problem, design), "method": design.method}
+
+
 def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, log=lambda s: None) -> list:
-    """Monte-Carlo report of every uncertainty set of ``problem`` for ``design``."""
+    """Monte-Carlo report of every uncertainty set of ``problem`` for ``design``.
+
+    A set with a design pool reports its size and the pool members that joined synthesis
+    (``design_pool``: they are among the problem's design members).
+    """
     if not problem.uncertainty:
         return []
-    part = {"controller": controller_entry(problem, design), "method": design.method}
+    part = controller_part(problem, design)
     out = []
     for us in problem.uncertainty:
         members = verify_members(problem, part, us.members, executor)
         rep = uncertainty_report(us.label, us.of, us.config, members)
+        if us.pool:
+            pooled = {m.name for m in us.pool}
+            rep["design_pool"] = {"size": len(us.pool),
+                                  "joined_synthesis": [m.name for m in problem.design_members if m.name in pooled]}
         if us.config.perturb == "gain" and us.base is not None:
             rep["gain_interval"] = gain_set_proof(us.base, design, float(us.config.amount) / 100.0)
         log(f"  uncertainty {us.label}: {rep['passed_members']}/{rep['samples']} members pass "

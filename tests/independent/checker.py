@@ -3706,7 +3706,9 @@ def _check_design_samples(cx: _Ctx, rows: list, unc: list, spec: SpecData, model
     def corners_of(u):
         su = by_label.get(u.get("name")) or {}
         return bool(su.get("design_corners", False))
-    want = sum(int(u.get("design_samples") or 0) + (2 if corners_of(u) else 0) for u in unc)
+    def joined_of(u):  # design-pool members that joined synthesis, in the order they did
+        return list((u.get("design_pool") or {}).get("joined_synthesis") or [])
+    want = sum(int(u.get("design_samples") or 0) + len(joined_of(u)) + (2 if corners_of(u) else 0) for u in unc)
     for su in spec.uncertainty:
         if su.get("design_corners") and su.get("perturb") not in ("gain", "pole_radius", "time_constant"):
             cx.problem("spec", f"uncertainty set {uncertainty_label(su)}: design_corners is defined for gain and "
@@ -3737,12 +3739,28 @@ def _check_design_samples(cx: _Ctx, rows: list, unc: list, spec: SpecData, model
                     cx.problem(f"plant {r.get('name')}", f"design corner of {u.get('name')}: {why}")
         pref = f"{u.get('plant')}~{u.get('perturb')}[d"
         mine = [r for r in ds if str(r.get("name", "")).startswith(pref)]
-        if len(mine) != k:
-            cx.fail("plants", f"design samples of set {u.get('name')}", k, len(mine))
+        joined = joined_of(u)
+        pool = int(su.get("design_pool", 0) or 0)
+        if u.get("design_pool") is not None or pool:
+            cx.equal(f"uncertainty {u.get('name')}", "design_pool size (spec vs certificate)", pool,
+                     (u.get("design_pool") or {}).get("size"))
+        if len(mine) != k + len(joined):
+            cx.fail("plants", f"design samples of set {u.get('name')} (+ pool members joined)", k + len(joined),
+                    len(mine))
         ver_nums = {tuple(normalise_tf(m["num"], m["den"])[0].tolist()) for m in u.get("members") or []}
         for i, r in enumerate(mine):
             used.add(r.get("name"))
-            why = _member_problem(u, base, r.get("name"), r["num"], r["den"], True, i)
+            index = i
+            if i >= k:  # a pool member: the design stream's draw k .. k + pool - 1, named where it joined
+                mi = re.search(r"\[d(\d+)\]", str(r.get("name", "")))
+                index = int(mi.group(1)) if mi else -1
+                if i - k >= len(joined) or r.get("name") != joined[i - k]:
+                    cx.problem(f"plant {r.get('name')}", "design sample beyond the set's design_samples that is not "
+                                                         "the next pool member its design_pool lists as joined")
+                if not k <= index < k + pool:
+                    cx.problem(f"plant {r.get('name')}", f"pool member index {index} outside the pool's draws "
+                                                         f"{k}..{k + pool - 1}")
+            why = _member_problem(u, base, r.get("name"), r["num"], r["den"], True, index)
             if why:
                 cx.problem(f"plant {r.get('name')}", f"design sample of {u.get('name')}: {why}")
             if tuple(normalise_tf(r["num"], r["den"])[0].tolist()) in ver_nums:
