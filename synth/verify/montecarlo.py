@@ -26,8 +26,8 @@ from ..families.base import Design
 from ..problem import DesignProblem, unreachable_levels
 from ..requirements import BY_NAME
 
-__all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncertainty_report", "verify_uncertainty",
-           "failure_breakdown", "gain_set_proof"]
+__all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "verify_member_sets", "uncertainty_report",
+           "verify_uncertainty", "failure_breakdown", "gain_set_proof"]
 
 CHUNK = 100  # members per task: large enough to amortise shipping the problem, small enough to spread
 
@@ -115,6 +115,36 @@ def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
     out = []
     for chunk in mapper(_verify_chunk, tasks):
         out.extend(chunk)
+    return out
+
+
+def verify_member_sets(jobs: list, executor=None) -> list:
+    """Member summaries of several controllers, each on its own plants, as one batch of chunks.
+
+    Parameters
+    ----------
+    jobs : list of (DesignProblem, dict, list of Plant)
+        Per controller: its problem, its certificate part (``controller``, ``method``) and its member plants.
+    executor : synth.executor.Executor, optional
+        Where the chunks run (default: this process). The chunks of every job are submitted together, so a
+        pool verifies several controllers at once instead of one controller's single chunk at a time.
+
+    Returns
+    -------
+    list of list of dict
+        Per job, in job order, the summaries of its members in member order (as :func:`verify_members`).
+    """
+    tasks, owner = [], []
+    for j, (problem, part, plants) in enumerate(jobs):
+        plants = list(plants)
+        nominal = problem.with_plant(problem.plant)
+        for i in range(0, len(plants), CHUNK):
+            tasks.append((nominal, part, plants[i:i + CHUNK]))
+            owner.append(j)
+    mapper = executor.map if executor is not None else map
+    out = [[] for _ in jobs]
+    for j, chunk in zip(owner, mapper(_verify_chunk, tasks)):
+        out[j].extend(chunk)
     return out
 
 
