@@ -295,6 +295,8 @@ def cmd_compile(args) -> int:
                      "family": c.get("controller", {}).get("type"), **summ,
                      "binding": binding_requirement(c),
                      "solve_s": solve_s, "not_met": res.messages,
+                     # measured in the process that solved it; never in the lock (a lock must be reproducible)
+                     "compile_s": c.get("timing", {}).get("wall_s"),
                      "lock": None if res.lock is None else ("kept" if res.lock.action == "keep" else
                                                             "written" if res.lock_written else "not written"),
                      "engine_regression": None if res.lock is None else res.lock.regression})
@@ -302,9 +304,8 @@ def cmd_compile(args) -> int:
     for spec, err in [(r["spec"], r["error"]) for r in rows if "error" in r]:
         certs.append((spec, err))
     if not args.no_report and any("error" not in r for r in rows):
-        from .report.build import write_index
-        idx = write_index(Path(args.out))
-        print(f"index: {idx}", file=sys.stderr)
+        _write_index(args, {Path(r["spec"]).stem: r["compile_s"] for r in rows if "error" not in r},
+                     {Path(r["spec"]).stem: r["spec"] for r in rows})
     if args.junit:
         from .report.junit import write_junit
         write_junit(args.junit, certs)
@@ -313,6 +314,25 @@ def cmd_compile(args) -> int:
     elif len(rows) > 1:
         _summary_table(rows)
     return worst
+
+
+def _write_index(args, compile_s: dict, specs: dict) -> None:
+    """build/index.html and index.md with each plant's ranking; the missing or stale yields counted on ``--jobs``."""
+    from .executor import open_executor
+    from .report.build import write_index
+    from .report.ranking import YIELD_FILE, stale_yields
+    ctl = None if args.no_lock else Path(args.controllers)
+    todo = []
+    if ctl is not None and (ctl / YIELD_FILE).is_file():
+        todo = stale_yields(ctl, {f.parent.name for f in Path(args.out).glob("*/controller.json")})
+    if todo:
+        print(f"counting the yield under gain +/-20 % of {len(todo)} committed design(s): {', '.join(todo)}",
+              file=sys.stderr)
+    # a pool only when there is more than one yield to count: starting one costs more than a PID's 100 members
+    with open_executor(args.jobs if len(todo) > 1 else 1, args.dask if todo else None,
+                       getattr(args, "dask_timeout_s", 10.0)) as ex:
+        idx = write_index(Path(args.out), ctl, compile_s, ex, specs, log=lambda s: print(s, file=sys.stderr))
+    print(f"index: {idx}", file=sys.stderr)
 
 
 def _print_lock(res, lockfile: str) -> None:
@@ -345,10 +365,42 @@ def _summary_table(rows):
               f"{_fmt(r['phase_margin_deg_worst']):>7s} {r['solve_s']:8.2f}  {r['binding'] or '-'}")
 
 
+def cmd_rank(args) -> int:
+    """``synth rank``: count the missing or stale yields of the committed designs and print each plant's choice."""
+    _resolve_executor(args)
+    import json
+    import time
+    from .executor import open_executor
+    from .report.ranking import YIELD_FILE, plant_groups, stale_yields, update_yields
+    ctl = Path(args.controllers)
+    if not ctl.is_dir():
+        raise InputError(f"{ctl}: no such directory of lock certificates")
+    t0 = time.perf_counter()
+    todo = stale_yields(ctl)
+    if todo:
+        print(f"counting the yield of {len(todo)} design(s): {', '.join(todo)}", file=sys.stderr)
+    with open_executor(args.jobs if todo else 1, args.dask, args.dask_timeout_s, preload=("synth.pipeline",)) as ex:
+        data, done = update_yields(ctl, executor=ex, log=lambda s: print(s, file=sys.stderr))
+    print(f"{ctl / YIELD_FILE}: {len(data['entries'])} entries, {len(done)} counted now "
+          f"({time.perf_counter() - t0:.1f} s)")
+    certs = {f.stem: json.loads(f.read_text(encoding="utf-8")) for f in sorted(ctl.glob("*.json"))}
+    groups, left = plant_groups(certs, data["entries"])
+    for g in groups:
+        print(g["choice"])
+    for stem, why in left:
+        print(f"not ranked: {stem}: {why}")
+    return 0
+
+
 def cmd_report(args) -> int:
-    from .report.build import report_from_directory
+    from .report.build import report_from_directory, write_index
+    parents = []
     for d in args.dirs:
-        print(f"wrote {report_from_directory(d)}")
+        print(f"wrote {report_from_directory(d, index=False)}")
+        if Path(d).resolve().parent not in parents:
+            parents.append(Path(d).resolve().parent)
+    for b in parents:  # each index once, however many of its specs were regenerated
+        print(f"wrote {write_index(b, args.controllers, log=lambda s: print(s, file=sys.stderr))}")
     return 0
 
 
@@ -608,7 +660,15 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(fn=cmd_compile)
     a = sub.add_parser("report", help="regenerate plots and reports of compiled specs from their certificates")
     a.add_argument("dirs", nargs="+", help="build/<spec> directories")
+    a.add_argument("--controllers", default="controllers",
+                   help="directory of the lock certificates whose designs the index ranks (default controllers)")
     a.set_defaults(fn=cmd_report)
+    a = sub.add_parser("rank", help="count the yield under plant gain +/-20 %% of every committed design (only the "
+                                     "missing or stale ones) and name each plant's design for the rig")
+    a.add_argument("--controllers", default="controllers", help="directory of the lock certificates")
+    a.add_argument("--jobs", "-j", type=int, default=None, help="local processes (default: [tool.synth] jobs, else 1)")
+    a.add_argument("--dask", metavar="ADDRESS", help="run the Monte-Carlo chunks on the Dask scheduler at ADDRESS")
+    a.set_defaults(fn=cmd_rank)
     a = sub.add_parser("tradeoff", help="re-solve a spec along one requirement or uncertainty amount: the price "
                                          "of robustness as a curve (CSV and plot)")
     a.add_argument("spec")

@@ -5,9 +5,11 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import InputError
 from .files import write_text_atomic
-from .pages import index_html, report_html, report_markdown, requirements_rows
+from .pages import index_html, index_markdown, report_html, report_markdown, requirements_rows
 
 __all__ = ["write_report", "write_index", "binding_requirement", "report_from_directory"]
 
@@ -48,8 +50,11 @@ def write_report(cert: dict, out: Path, plant=None, trajectories: list | None = 
     return images
 
 
-def report_from_directory(directory: str | Path) -> Path:
-    """Regenerate the report of ``directory`` (build/<spec>) from its controller.json, without re-solving."""
+def report_from_directory(directory: str | Path, controllers_dir: str | Path | None = None, index: bool = True) -> Path:
+    """Regenerate the report of ``directory`` (build/<spec>) from its controller.json, without re-solving.
+
+    ``index``: also rewrite the index of the build directory (ranking the designs committed in
+    ``controllers_dir``, see :func:`write_index`); returns the report's path."""
     d = Path(directory)
     f = d / "controller.json"
     if not f.is_file():
@@ -59,23 +64,162 @@ def report_from_directory(directory: str | Path) -> Path:
     except json.JSONDecodeError as exc:
         raise InputError(f"{f}: not valid JSON ({exc})") from None
     write_report(cert, d)
-    write_index(d.parent)
+    if index:
+        write_index(d.parent, controllers_dir)
     return d / "report.html"
 
 
-def write_index(build: Path) -> Path:
-    """build/index.html over every compiled spec found in ``build``."""
-    entries = []
-    for f in sorted(Path(build).glob("*/controller.json")):
+def write_index(build: Path, controllers_dir: str | Path | None = None, compile_s: dict | None = None,
+                executor=None, specs: dict | None = None, log=lambda s: None) -> Path:
+    """build/index.html and build/index.md over every compiled spec found in ``build``, with each plant's ranking.
+
+    Parameters
+    ----------
+    build : path
+        The build directory (``build/<spec>/controller.json`` per compiled spec).
+    controllers_dir : path, optional
+        The lock certificates: the specs compiled into ``build`` that have a lock there are ranked per plant
+        (:mod:`synth.report.ranking`), their missing or stale yields counted on ``executor`` first. None: no ranking.
+    compile_s : dict, optional
+        stem -> wall time of its solve in the compile that writes this index, s (absent: shown as "-").
+    executor : synth.executor.Executor, optional
+        Where the yields' Monte-Carlo chunks run (default: this process).
+    specs : dict, optional
+        stem -> spec path, for the yields of specs not at the path their lock records.
+    log : callable
+        Receives one line per yield counted.
+
+    Returns
+    -------
+    Path
+        build/index.html.
+    """
+    build = Path(build)
+    entries, compiled = [], {}
+    for f in sorted(build.glob("*/controller.json")):
         try:
             c = json.loads(f.read_text(encoding="utf-8"))
         except json.JSONDecodeError:
             continue
+        compiled[f.parent.name] = c
         s = c.get("verification", {}).get("summary", {})
         entries.append({"name": f.parent.name, "family": c.get("controller", {}).get("type"),
                         "passed": c.get("passed") or c.get("expected_infeasible_ok"),
                         "settling": s.get("settling_time_s_worst"), "overshoot": s.get("overshoot_pct_worst"),
                         "pm": s.get("phase_margin_deg_worst"), "binding": binding_requirement(c)})
-    p = Path(build) / "index.html"
-    write_text_atomic(p, index_html(entries))
+    ranking = None
+    if controllers_dir is not None and Path(controllers_dir).is_dir():
+        ranking = _ranking(build, Path(controllers_dir), compiled, compile_s or {}, executor, specs or {}, log)
+    p = build / "index.html"
+    write_text_atomic(p, index_html(entries, ranking))
+    write_text_atomic(build / "index.md", index_markdown(entries, ranking))
     return p
+
+
+def _lock_of(controllers_dir: Path, stem: str):
+    try:
+        c = json.loads((controllers_dir / f"{stem}.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return c if isinstance(c, dict) and "verification" in c and "controller" in c else None
+
+
+def _columns(path: Path, names: tuple) -> dict | None:
+    """Columns ``names`` of a scenario CSV as arrays (a split per line: several times faster than loadtxt here)."""
+    try:
+        lines = path.read_text(encoding="utf-8").split()
+    except OSError:
+        return None
+    head = lines[0].split(",")
+    if not all(n in head for n in names):
+        return None
+    idx = [head.index(n) for n in names]
+    rows = [ln.split(",") for ln in lines[1:]]
+    return {n: np.array([float(r[i]) for r in rows]) for n, i in zip(names, idx)}
+
+
+def _own_scenarios(cert: dict) -> list:
+    """The spec's own scenarios (not the amplitude checks derived from them)."""
+    return [sc for sc in cert["verification"]["scenarios"] if "amplitude" not in sc["metrics"]]
+
+
+def _ranking(build: Path, ctl: Path, compiled: dict, compile_s: dict, executor, specs: dict, log) -> dict:
+    """The ranked tables of the committed designs compiled into ``build`` and their overlays (PNGs in build/ranking/)."""
+    from .ranking import YIELD_FILE, plant_groups, update_yields, valid_yields
+    locks = {s: c for s in sorted(compiled) if (c := _lock_of(ctl, s)) is not None}
+    if not locks:
+        return {"groups": [], "left_out": []}
+    if (ctl / YIELD_FILE).is_file():  # a project that keeps yields (``synth rank`` started the file): keep it current
+        update_yields(ctl, stems=set(locks), executor=executor, specs=specs, log=log)
+    u_rms, data = {}, {}
+    for stem, lock in locks.items():
+        if compiled[stem].get("controller") != lock["controller"]:
+            continue  # the build holds another design than the committed one: its CSVs are not the lock's
+        rms = []
+        for sc in _own_scenarios(lock):
+            cols = _columns(build / stem / sc.get("csv", f"{sc['name']}.csv"), ("t", "r", "y", "u"))
+            if cols is None:
+                rms = None
+                break
+            data[(stem, sc["name"])] = cols
+            rms.append(float(np.sqrt(np.mean(cols["u"] ** 2))))
+        if rms:
+            u_rms[stem] = max(rms)
+    groups, left = plant_groups(locks, valid_yields(ctl), u_rms, {s: compile_s[s] for s in compile_s if s in locks})
+    for g in groups:
+        g["images"] = _overlays(build, g, locks, data)
+    return {"groups": groups, "left_out": left, "yields_kept": (ctl / YIELD_FILE).is_file()}
+
+
+def _overlays(build: Path, group: dict, locks: dict, data: dict) -> list:
+    """Bode and step overlays of a plant's designs into build/ranking/; their paths relative to ``build``."""
+    from .files import write_bytes_atomic
+    from .plots import bode_overlay, step_overlay
+    names = [r["name"] for r in group["rows"]]
+    out = []
+    loops = []
+    for n in names:
+        c = locks[n]
+        nominal = next((p for p in c.get("plants", []) if p.get("role") == "nominal"), None)
+        if nominal is None:
+            continue
+        loops.append((f"{n} ({c['controller']['type']})", c["controller"]["num"], c["controller"]["den"],
+                      nominal["num"], nominal["den"], c["controller"]["Ts"]))
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in group["plant"])
+    plant = _plant(locks[names[0]])
+    if loops:
+        rel = f"ranking/{safe}-bode.png"
+        write_bytes_atomic(build / rel, bode_overlay(loops, None if plant is None else plant.band_hz,
+                                                     f"{group['plant']}: loop L = C G of each design"))
+        out.append(rel)
+    # the step overlay: the first scenario every design has (same reference, same axes), else each one's first
+    have = [n for n in names if any(k[0] == n for k in data)]
+    if have:
+        common = [sc["name"] for sc in _own_scenarios(locks[have[0]])
+                  if all((n, sc["name"]) in data for n in have)]
+        curves, shown = [], set()
+        for n in have:
+            sc = common[0] if common else next(k[1] for k in data if k[0] == n)
+            d = data[(n, sc)]
+            curves.append((n if common else f"{n} ({sc})", d["t"], d["r"], d["y"], d["u"]))
+            shown.add(sc)
+        unit = plant.output_unit if plant is not None else "output unit"
+        rel = f"ranking/{safe}-step.png"
+        title = f"{group['plant']}: scenario {common[0]}" if common else f"{group['plant']}: each design's first scenario"
+        write_bytes_atomic(build / rel, step_overlay(curves, unit, title))
+        out.append(rel)
+    return out
+
+
+def _plant(cert: dict):
+    """The plant a certificate names, for its unit and band (None when it cannot be found from here)."""
+    from ..errors import SynthError
+    from ..plant.library import load_plant
+    for ref in (cert.get("plant_file"), cert.get("plant")):
+        if not ref:
+            continue
+        try:
+            return load_plant(ref)
+        except (SynthError, OSError, ValueError):
+            continue
+    return None

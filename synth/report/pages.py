@@ -5,7 +5,10 @@ import html
 import math
 from pathlib import Path
 
-__all__ = ["requirements_rows", "report_markdown", "report_html", "index_html", "loop_peaks_text"]
+from .ranking import RULE
+
+__all__ = ["requirements_rows", "report_markdown", "report_html", "index_html", "index_markdown", "loop_peaks_text",
+           "RANKING_COLUMNS", "ranking_cells"]
 
 
 def _f(x, nd=4):
@@ -150,8 +153,93 @@ def report_html(cert: dict, images: list[str]) -> str:
     return "\n".join(parts) + "\n"
 
 
-def index_html(entries: list[dict]) -> str:
-    """build/index.html: one row per compiled spec with a link to its report."""
+RANKING_COLUMNS = ("rank", "design", "family", "verdict", "worst settling (s)", "overshoot (%)", "undershoot (%)",
+                   "phase margin (deg)", "Ms", "disk margin alpha", "peak voltage (V)", "rms voltage (V)",
+                   "yield 95 % lower bound (gain +/-20 %)", "multiple of the physical limit", "compile time (s)")
+
+
+def ranking_cells(i: int, row: dict) -> list[str]:
+    """The cells of one row of a plant's ranking table (see :data:`RANKING_COLUMNS`), as text; "-" where absent."""
+    if row.get("yield_lb") is None:
+        y = "-"
+    else:
+        y = f"{100 * row['yield_lb']:.1f} % ({row['yield_k']}/{row['yield_n']}" + \
+            (f", the spec's set {row['yield_set']})" if row.get("yield_set") else ")")
+    return [str(i), row["name"], str(row["family"]), str(row["verdict"]), _f(row["settling_s"]),
+            _f(row["overshoot_pct"], 3), _f(row["undershoot_pct"], 3), _f(row["pm_deg"], 3), _f(row["ms"], 3),
+            _f(row["disk_alpha"], 3), _f(row["u_peak_V"], 3), _f(row["u_rms_V"], 3), y, _f(row["multiple"], 3),
+            "-" if row.get("compile_s") is None else f"{row['compile_s']:.1f}"]
+
+
+def _ranking_intro() -> str:
+    return (f"Per plant, its committed designs (the lock certificates), ranked by this rule: {RULE}. The yield is the "
+            "fraction of perturbed plants on which the design meets every requirement of its spec: the spec's own "
+            "gain +/-20 % set when it has one, else 100 members, seed 0. Voltages: largest over the spec's own "
+            "scenarios (rms from the scenario CSVs of this build). Compile time: this compile's solve; - when the "
+            "index was written without compiling.")
+
+
+def _no_yields_text(ranking: dict) -> str | None:
+    if ranking.get("yields_kept", True):
+        return None
+    return ("No yield is counted yet: `synth rank` counts every committed design's (seconds for a PID or an LQR, "
+            "minutes for an MPC) into controllers/ranking/gain-20pct.json, and every compile after it keeps that "
+            "file current.")
+
+
+def _left_out_text(left) -> list[str]:
+    return [f"{stem} is not ranked: {why}." for stem, why in left]
+
+
+def index_markdown(entries: list[dict], ranking: dict | None = None) -> str:
+    """build/index.md: the compiled specs, then each plant's ranking table, its choice line and overlays."""
+    lines = ["# Compiled specs", "", "| spec | family | verdict | worst settling (s) | worst overshoot (%) | "
+             "phase margin (deg) | binding requirement |", "|---|---|---|---|---|---|---|"]
+    for x in entries:
+        lines.append(f"| [{x['name']}]({x['name']}/report.md) | {x['family']} | {'PASS' if x['passed'] else 'NOT MET'} | "
+                     f"{_f(x.get('settling'))} | {_f(x.get('overshoot'))} | {_f(x.get('pm'))} | {x.get('binding') or '-'} |")
+    if ranking and (ranking["groups"] or ranking["left_out"]):
+        lines += ["", "## Which design to put on the rig", "", _ranking_intro(), ""]
+        if _no_yields_text(ranking):
+            lines += [_no_yields_text(ranking), ""]
+        for g in ranking["groups"]:
+            lines += [f"### {g['plant']}", "", "| " + " | ".join(RANKING_COLUMNS) + " |",
+                      "|" + "---|" * len(RANKING_COLUMNS)]
+            for i, r in enumerate(g["rows"], 1):
+                cells = ranking_cells(i, r)
+                cells[1] = f"[{cells[1]}]({cells[1]}/report.md)"
+                lines.append("| " + " | ".join(cells) + " |")
+            lines += ["", f"**Rig choice:** {g['choice']}", ""]
+            lines += [f"![{im}]({im})" for im in g.get("images", [])]
+            lines.append("")
+        lines += _left_out_text(ranking["left_out"])
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def _ranking_html(ranking: dict | None) -> str:
+    if not ranking or not (ranking["groups"] or ranking["left_out"]):
+        return ""
+    e = html.escape
+    parts = ["<h2 id='ranking'>Which design to put on the rig</h2>", f"<p>{e(_ranking_intro())}</p>"]
+    if _no_yields_text(ranking):
+        parts.append(f"<p>{e(_no_yields_text(ranking))}</p>")
+    for g in ranking["groups"]:
+        parts.append(f"<h3>{e(g['plant'])}</h3><table class='ranking' data-plant='{e(g['plant'])}'><tr>"
+                     + "".join(f"<th>{e(c)}</th>" for c in RANKING_COLUMNS) + "</tr>")
+        for i, r in enumerate(g["rows"], 1):
+            cells = [e(c) for c in ranking_cells(i, r)]
+            cells[1] = f"<a href='{cells[1]}/report.html'>{cells[1]}</a>"
+            verdict = "pass" if r["passed"] else "fail"
+            parts.append("<tr>" + "".join(f"<td class='{verdict}'>{c}</td>" if j == 3 else f"<td>{c}</td>"
+                                          for j, c in enumerate(cells)) + "</tr>")
+        parts.append(f"</table><p class='choice'><b>Rig choice:</b> {e(g['choice'])}</p>")
+        parts += [f"<p><img src='{e(im)}' alt='{e(im)}'></p>" for im in g.get("images", [])]
+    parts += [f"<p>{e(t)}</p>" for t in _left_out_text(ranking["left_out"])]
+    return "".join(parts)
+
+
+def index_html(entries: list[dict], ranking: dict | None = None) -> str:
+    """build/index.html: one row per compiled spec with a link to its report, then each plant's ranking."""
     e = html.escape
     rows = []
     for x in entries:
@@ -162,4 +250,4 @@ def index_html(entries: list[dict]) -> str:
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>synth: compiled specs</title><style>{_CSS}</style>"
             "</head><body><h1>Compiled specs</h1><table><tr><th>spec</th><th>family</th><th>verdict</th>"
             "<th>worst settling (s)</th><th>worst overshoot (%)</th><th>phase margin (deg)</th><th>binding requirement</th></tr>"
-            + "".join(rows) + "</table></body></html>\n")
+            + "".join(rows) + "</table>" + _ranking_html(ranking) + "</body></html>\n")

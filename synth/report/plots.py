@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 from ..analysis.margins import frequency_grid, loop_response  # noqa: E402
 
-__all__ = ["render_plots", "sequence_plot", "position_sequence_plot", "wrapped_phase_deg"]
+__all__ = ["render_plots", "sequence_plot", "position_sequence_plot", "wrapped_phase_deg", "bode_overlay", "step_overlay"]
 
 
 def _load_csv(path: Path) -> np.ndarray:
@@ -253,6 +253,78 @@ def render_plots(cert: dict, plant, trajectories: list | None = None, out: Path 
     return {"step.png": _step_plot(cert, out, plant.output_unit, band, data),
             "control.png": _control_plot(cert, out, data),
             "bode.png": _bode_plot(cert, plant, out), "nyquist.png": _nyquist_plot(cert, plant, out)}
+
+
+def bode_overlay(loops: list, band_hz=None, title: str = "") -> bytes:
+    """Loop gain L = C G of several designs of one plant on one Bode plot, as PNG bytes.
+
+    Parameters
+    ----------
+    loops : list of (str, array_like, array_like, array_like, array_like, float)
+        Per design: label, controller numerator and denominator, plant numerator and denominator (descending
+        powers of z), sampling period Ts in s.
+    band_hz : (float, float), optional
+        The plant's identified band, Hz (shaded).
+    title : str
+        Figure title.
+    """
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, (label, cn, cd, pn, pd, Ts) in enumerate(loops):
+        num, den = np.polymul(cn, pn), np.polymul(cd, pd)
+        f = frequency_grid(Ts, num, den, n=1500, f_min=1e-3)  # half the per-spec grid: several curves share a figure
+        L = loop_response(num, den, f, Ts)
+        a1.semilogx(f, 20 * np.log10(np.abs(L)), f"C{i % 10}", lw=1.2, label=label)
+        a2.semilogx(f, wrapped_phase_deg(L), f"C{i % 10}", lw=1.2)
+    a1.axhline(0, color="k", lw=0.6)
+    a2.axhline(-180, color="k", lw=0.6)
+    a2.set_ylim(-365, 5)
+    a2.set_yticks([-360, -270, -180, -90, 0])
+    for ax in (a1, a2):
+        if band_hz is not None:
+            ax.axvspan(*band_hz, color="C2", alpha=0.08)
+        ax.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        ax.grid(alpha=0.3, which="both")
+    a1.yaxis.set_major_locator(MaxNLocator(6))
+    a1.set_ylabel("|L| (dB)")
+    a2.set_ylabel("phase of L (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    a1.legend(fontsize=7, loc="lower left")
+    a1.set_title(title or "loop L = C G of each design", fontsize=9)
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.94, bottom=0.09, hspace=0.12)
+    return _png(fig)
+
+
+def step_overlay(curves: list, unit: str, title: str = "") -> bytes:
+    """Output and applied voltage of several designs of one plant on the same axes, as PNG bytes.
+
+    Parameters
+    ----------
+    curves : list of (str, ndarray, ndarray, ndarray, ndarray)
+        Per design: label, time t (s), reference r and output y (``unit``), applied voltage u (V).
+    unit : str
+        The output's unit.
+    title : str
+        Figure title (which scenario is drawn).
+    """
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    drawn_r = set()
+    for i, (label, t, r, y, u) in enumerate(curves):
+        key = (len(t), float(t[-1]), float(np.max(r)), float(np.min(r)))
+        if key not in drawn_r:  # one reference line per distinct reference
+            a1.plot(t, r, "k--", lw=0.8, label="reference" if not drawn_r else None)
+            drawn_r.add(key)
+        a1.plot(t, y, f"C{i % 10}", lw=1.2, label=label)
+        a2.plot(t, u, f"C{i % 10}", lw=1.0)
+    a1.set_ylabel(f"output ({unit})")
+    a2.set_ylabel("voltage (V)")
+    a2.set_xlabel("time (s)")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+        _sparse_ticks(ax)
+    a1.legend(fontsize=7, loc="best")
+    a1.set_title(title, fontsize=9)
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.94, bottom=0.1, hspace=0.12)
+    return _png(fig)
 
 
 def sequence_plot(path: Path, fingers: list) -> None:
