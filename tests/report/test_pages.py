@@ -44,6 +44,8 @@ class _Collect(HTMLParser):
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     d = tmp_path_factory.mktemp("rep")
+    (d / "ctl" / "ranking").mkdir(parents=True)
+    (d / "ctl" / "ranking" / "gain-20pct.json").write_text('{"entries": {}}')  # this directory keeps yields
     code = main(["compile", "tests/data/small-pid.yaml", "tests/data/impossible-pid.yaml", "--out", str(d / "build"),
                  "--controllers", str(d / "ctl"), "--junit", str(d / "junit.xml")])
     assert code == 1  # the impossible spec is not met
@@ -78,9 +80,23 @@ def test_requirements_table_matches_certificate(built):
 def test_index_links_every_spec(built):
     html = (built / "build" / "index.html").read_text()
     links = re.findall(r"href='([^']+)'", html)
-    assert sorted(links) == ["impossible-pid/report.html", "small-pid/report.html"]
+    assert sorted(set(links)) == ["impossible-pid/report.html", "small-pid/report.html"]
     for link in links:
         assert (built / "build" / link).is_file()
+
+
+def test_index_ranks_the_committed_design_with_its_yield_and_plots(built):
+    """The passing spec's lock is ranked on its plant (the failed one wrote no lock); its yield was counted once."""
+    md = (built / "build" / "index.md").read_text()
+    row = next(ln for ln in md.splitlines() if ln.startswith("| 1 | [small-pid]"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[12].endswith("(100/100)") and cells[14] != "-"  # yield counted; compile time of this run
+    assert "**Rig choice:** ipmc3-position: put small-pid (pid) on the rig: it passes" in md
+    assert "impossible-pid](impossible-pid" not in md.split("## Which design")[1]
+    for png in ("small-pid/bode.png", "small-pid/step.png"):  # one design: its own plots, nothing to overlay
+        assert f"![{png}]({png})" in md.split("## Which design")[1]
+    entry = json.loads((built / "ctl" / "ranking" / "gain-20pct.json").read_text())["entries"]["small-pid"]
+    assert entry["passed_members"] == 100 and entry["samples"] == 100
 
 
 def test_junit_parses_and_counts_failures(built):
@@ -98,8 +114,12 @@ def test_report_regenerates_from_certificate(built, capsys):
     out = built / "build" / "small-pid"
     (out / "report.html").unlink()
     (out / "bode.png").unlink()
-    assert main(["report", str(out)]) == 0
+    assert main(["report", str(out), "--controllers", str(built / "ctl")]) == 0
     assert (out / "report.html").is_file() and (out / "bode.png").is_file()
+    # the index again, its yield from the file the compile wrote; no compile here, so no compile time
+    row = next(ln for ln in (built / "build" / "index.md").read_text().splitlines() if ln.startswith("| 1 | [small"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[12].endswith("(100/100)") and cells[14] == "-"
 
 
 def test_report_of_missing_directory_is_input_error(tmp_path, capsys):
@@ -124,3 +144,15 @@ def test_bode_phase_is_wrapped_to_minus_360_0_without_joining_the_jumps():
     assert w[0] == pytest.approx(-90.0 - np.degrees(np.arctan(w0) + 0.5 * w0), abs=1e-3)
     # a NaN at each wrap, and only there
     assert np.sum(~ok) == np.sum(np.diff(np.ceil(ref / 360.0)) != 0) >= 1
+
+
+def test_the_overlays_draw_every_design_of_a_plant():
+    from synth.report.plots import bode_overlay, step_overlay
+    c = json.loads(open("controllers/ipmc3-force-pid.json").read())
+    d = json.loads(open("controllers/ipmc3-force-lqr.json").read())
+    loops = [(n, x["controller"]["num"], x["controller"]["den"], x["plants"][0]["num"], x["plants"][0]["den"],
+              x["controller"]["Ts"]) for n, x in (("pid", c), ("lqr", d))]
+    t = np.linspace(0, 1, 200)
+    curves = [(n, t, np.ones_like(t), 1 - np.exp(-k * t), np.exp(-k * t)) for n, k in (("pid", 5.0), ("lqr", 9.0))]
+    for png in (bode_overlay(loops, (0.1, 10.0), "t"), step_overlay(curves, "N", "t")):
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
