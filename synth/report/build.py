@@ -172,10 +172,15 @@ def _ranking(build: Path, ctl: Path, compiled: dict, compile_s: dict, executor, 
 
 
 def _overlays(build: Path, group: dict, locks: dict, data: dict) -> list:
-    """Bode and step overlays of a plant's designs into build/ranking/; their paths relative to ``build``."""
+    """Bode and step overlays of a plant's designs into build/ranking/; their paths relative to ``build``.
+
+    The step overlay draws the first scenario every design has (the same reference on the same axes), else
+    each design's first scenario; designs whose CSVs are not in ``build`` are left out of it."""
     from .files import write_bytes_atomic
     from .plots import bode_overlay, step_overlay
     names = [r["name"] for r in group["rows"]]
+    if len(names) == 1:  # nothing to overlay: the design's own plots (its report drew them) stand for the overlays
+        return [f"{names[0]}/{png}" for png in ("bode.png", "step.png") if (build / names[0] / png).is_file()]
     out = []
     loops = []
     for n in names:
@@ -192,7 +197,6 @@ def _overlays(build: Path, group: dict, locks: dict, data: dict) -> list:
         write_bytes_atomic(build / rel, bode_overlay(loops, None if plant is None else plant.band_hz,
                                                      f"{group['plant']}: loop L = C G of each design"))
         out.append(rel)
-    # the step overlay: the first scenario every design has (same reference, same axes), else each one's first
     have = [n for n in names if any(k[0] == n for k in data)]
     if have:
         common = [sc["name"] for sc in _own_scenarios(locks[have[0]])
