@@ -256,6 +256,7 @@ def cmd_compile(args) -> int:
     worst = 0
     rows = []
     certs = []
+    rms = {}  # stem -> {scenario: rms voltage}, for the index (measured here, so no CSV is read back)
     _resolve_executor(args)
     for spec, res in _results(args):
         if isinstance(res, InputError):
@@ -264,6 +265,7 @@ def cmd_compile(args) -> int:
             rows.append({"spec": spec, "passed": False, "error": str(res)})
             continue
         c = res.certificate
+        rms[Path(spec).stem] = res.u_rms_V
         summ = c["verification"]["summary"]
         verdict = "PASS" if res.passed else ("INFEASIBLE (as expected)" if res.expected_infeasible_ok else "FAIL")
         solve_s = c.get("timing", {}).get("solve_s") or 0.0
@@ -305,7 +307,7 @@ def cmd_compile(args) -> int:
         certs.append((spec, err))
     if not args.no_report and any("error" not in r for r in rows):
         _write_index(args, {Path(r["spec"]).stem: r["compile_s"] for r in rows if "error" not in r},
-                     {Path(r["spec"]).stem: r["spec"] for r in rows})
+                     {Path(r["spec"]).stem: r["spec"] for r in rows}, rms)
     if args.junit:
         from .report.junit import write_junit
         write_junit(args.junit, certs)
@@ -316,7 +318,7 @@ def cmd_compile(args) -> int:
     return worst
 
 
-def _write_index(args, compile_s: dict, specs: dict) -> None:
+def _write_index(args, compile_s: dict, specs: dict, rms: dict) -> None:
     """build/index.html and index.md with each plant's ranking; the missing or stale yields counted on ``--jobs``."""
     from .executor import open_executor
     from .report.build import write_index
@@ -331,7 +333,8 @@ def _write_index(args, compile_s: dict, specs: dict) -> None:
     # a pool only when there is more than one yield to count: starting one costs more than a PID's 100 members
     with open_executor(args.jobs if len(todo) > 1 else 1, args.dask if todo else None,
                        getattr(args, "dask_timeout_s", 10.0)) as ex:
-        idx = write_index(Path(args.out), ctl, compile_s, ex, specs, log=lambda s: print(s, file=sys.stderr))
+        idx = write_index(Path(args.out), ctl, compile_s, ex, specs, log=lambda s: print(s, file=sys.stderr),
+                          scenario_rms=rms)
     print(f"index: {idx}", file=sys.stderr)
 
 

@@ -70,7 +70,7 @@ def report_from_directory(directory: str | Path, controllers_dir: str | Path | N
 
 
 def write_index(build: Path, controllers_dir: str | Path | None = None, compile_s: dict | None = None,
-                executor=None, specs: dict | None = None, log=lambda s: None) -> Path:
+                executor=None, specs: dict | None = None, log=lambda s: None, scenario_rms: dict | None = None) -> Path:
     """build/index.html and build/index.md over every compiled spec found in ``build``, with each plant's ranking.
 
     Parameters
@@ -88,6 +88,9 @@ def write_index(build: Path, controllers_dir: str | Path | None = None, compile_
         stem -> spec path, for the yields of specs not at the path their lock records.
     log : callable
         Receives one line per yield counted.
+    scenario_rms : dict, optional
+        stem -> {scenario name: rms applied voltage, V}, measured by the compile that writes this index (the
+        scenario CSVs are read for the others).
 
     Returns
     -------
@@ -109,7 +112,8 @@ def write_index(build: Path, controllers_dir: str | Path | None = None, compile_
                         "pm": s.get("phase_margin_deg_worst"), "binding": binding_requirement(c)})
     ranking = None
     if controllers_dir is not None and Path(controllers_dir).is_dir():
-        ranking = _ranking(build, Path(controllers_dir), compiled, compile_s or {}, executor, specs or {}, log)
+        ranking = _ranking(build, Path(controllers_dir), compiled, compile_s or {}, executor, specs or {}, log,
+                           scenario_rms or {})
     p = build / "index.html"
     write_text_atomic(p, index_html(entries, ranking))
     write_text_atomic(build / "index.md", index_markdown(entries, ranking))
@@ -143,7 +147,8 @@ def _own_scenarios(cert: dict) -> list:
     return [sc for sc in cert["verification"]["scenarios"] if "amplitude" not in sc["metrics"]]
 
 
-def _ranking(build: Path, ctl: Path, compiled: dict, compile_s: dict, executor, specs: dict, log) -> dict:
+def _ranking(build: Path, ctl: Path, compiled: dict, compile_s: dict, executor, specs: dict, log,
+             scenario_rms: dict) -> dict:
     """The ranked tables of the committed designs compiled into ``build`` and their overlays (PNGs in build/ranking/)."""
     from .ranking import YIELD_FILE, plant_groups, update_yields, valid_yields
     locks = {s: c for s in sorted(compiled) if (c := _lock_of(ctl, s)) is not None}
@@ -151,31 +156,40 @@ def _ranking(build: Path, ctl: Path, compiled: dict, compile_s: dict, executor, 
         return {"groups": [], "left_out": []}
     if (ctl / YIELD_FILE).is_file():  # a project that keeps yields (``synth rank`` started the file): keep it current
         update_yields(ctl, stems=set(locks), executor=executor, specs=specs, log=log)
-    u_rms, data = {}, {}
-    for stem, lock in locks.items():
-        if compiled[stem].get("controller") != lock["controller"]:
-            continue  # the build holds another design than the committed one: its CSVs are not the lock's
-        rms = []
-        for sc in _own_scenarios(lock):
-            cols = _columns(build / stem / sc.get("csv", f"{sc['name']}.csv"), ("t", "r", "y", "u"))
-            if cols is None:
-                rms = None
-                break
-            data[(stem, sc["name"])] = cols
-            rms.append(float(np.sqrt(np.mean(cols["u"] ** 2))))
-        if rms:
-            u_rms[stem] = max(rms)
+    # the build holds the committed design only where its controller is the lock's (a failed compile keeps the
+    # lock but writes its own design's CSVs)
+    same = {s for s in locks if compiled[s].get("controller") == locks[s]["controller"]}
+    cache: dict = {}
+
+    def signals(stem: str, scenario: str):
+        """t, r, y, u of one scenario of the build (read once)."""
+        if (stem, scenario) not in cache:
+            sc = next(x for x in locks[stem]["verification"]["scenarios"] if x["name"] == scenario)
+            cache[(stem, scenario)] = _columns(build / stem / sc.get("csv", f"{scenario}.csv"), ("t", "r", "y", "u"))
+        return cache[(stem, scenario)]
+
+    u_rms = {}
+    for stem in sorted(same):
+        own = [sc["name"] for sc in _own_scenarios(locks[stem])]
+        known = scenario_rms.get(stem) or {}
+        if all(n in known for n in own):  # this compile measured them in memory: no CSV to read
+            vals = [known[n] for n in own]
+        else:
+            cols = [signals(stem, n) for n in own]
+            vals = None if any(c is None for c in cols) else [float(np.sqrt(np.mean(c["u"] ** 2))) for c in cols]
+        if vals:
+            u_rms[stem] = max(vals)
     groups, left = plant_groups(locks, valid_yields(ctl), u_rms, {s: compile_s[s] for s in compile_s if s in locks})
     for g in groups:
-        g["images"] = _overlays(build, g, locks, data)
+        g["images"] = _overlays(build, g, locks, same, signals)
     return {"groups": groups, "left_out": left, "yields_kept": (ctl / YIELD_FILE).is_file()}
 
 
-def _overlays(build: Path, group: dict, locks: dict, data: dict) -> list:
+def _overlays(build: Path, group: dict, locks: dict, same: set, signals) -> list:
     """Bode and step overlays of a plant's designs into build/ranking/; their paths relative to ``build``.
 
     The step overlay draws the first scenario every design has (the same reference on the same axes), else
-    each design's first scenario; designs whose CSVs are not in ``build`` are left out of it."""
+    each design's first scenario; designs whose CSVs are not in ``build`` (or not the lock's) are left out of it."""
     from .files import write_bytes_atomic
     from .plots import bode_overlay, step_overlay
     names = [r["name"] for r in group["rows"]]
@@ -197,16 +211,16 @@ def _overlays(build: Path, group: dict, locks: dict, data: dict) -> list:
         write_bytes_atomic(build / rel, bode_overlay(loops, None if plant is None else plant.band_hz,
                                                      f"{group['plant']}: loop L = C G of each design"))
         out.append(rel)
-    have = [n for n in names if any(k[0] == n for k in data)]
-    if have:
-        common = [sc["name"] for sc in _own_scenarios(locks[have[0]])
-                  if all((n, sc["name"]) in data for n in have)]
-        curves, shown = [], set()
-        for n in have:
-            sc = common[0] if common else next(k[1] for k in data if k[0] == n)
-            d = data[(n, sc)]
+    have = [n for n in names if n in same]
+    own = {n: [sc["name"] for sc in _own_scenarios(locks[n])] for n in have}
+    common = [sc for sc in own[have[0]] if all(sc in own[n] for n in have)] if have else []
+    curves = []
+    for n in have:
+        sc = common[0] if common else own[n][0]
+        d = signals(n, sc)
+        if d is not None:
             curves.append((n if common else f"{n} ({sc})", d["t"], d["r"], d["y"], d["u"]))
-            shown.add(sc)
+    if curves:
         unit = plant.output_unit if plant is not None else "output unit"
         rel = f"ranking/{safe}-step.png"
         title = f"{group['plant']}: scenario {common[0]}" if common else f"{group['plant']}: each design's first scenario"

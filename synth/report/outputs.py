@@ -28,6 +28,7 @@ class CompileResult:
     out_dir: Path | None = None
     lock: object = None  # the synth.lock.LockDecision this compile took (None: no lock directory)
     lock_written: bool = False
+    u_rms_V: dict | None = None  # scenario name -> rms applied voltage, V (for the index; never in a certificate)
 
     @property
     def ok(self) -> bool:
@@ -54,12 +55,19 @@ def write_compiled(path: str | Path, problem, outcome, out_dir: str | Path = "bu
     out = Path(out_dir) / path.stem
     _write_outputs(out, cert, outcome.trajectories, problem.plant, report, outcome.figures)
     res = CompileResult(str(path), cert["passed"], cert["expected_infeasible_ok"], cert, outcome.messages, out,
-                        outcome.lock)
+                        outcome.lock, u_rms_V=_rms(cert, outcome.trajectories))
     kept = outcome.lock is not None and outcome.lock.action == "keep"
     if controllers_dir is not None and res.ok and not kept:  # a kept lock is not touched: byte for byte
         write_json_atomic(Path(controllers_dir) / f"{path.stem}.json", lock_certificate(cert))
         res.lock_written = True
     return res
+
+
+def _rms(cert: dict, trajectories: list) -> dict:
+    """rms of the applied voltage of every scenario, V, from the signals in memory (in certificate order)."""
+    import numpy as np
+    return {sc["name"]: float(np.sqrt(np.mean(np.asarray(tr["u"], float) ** 2)))
+            for sc, tr in zip(cert["verification"]["scenarios"], trajectories)}
 
 
 def _other_designs(controllers_dir: Path, stem: str, plant: str) -> list:

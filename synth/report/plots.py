@@ -271,7 +271,7 @@ def bode_overlay(loops: list, band_hz=None, title: str = "") -> bytes:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for i, (label, cn, cd, pn, pd, Ts) in enumerate(loops):
         num, den = np.polymul(cn, pn), np.polymul(cd, pd)
-        f = frequency_grid(Ts, num, den, n=1500, f_min=1e-3)  # half the per-spec grid: several curves share a figure
+        f = frequency_grid(Ts, num, den, n=800, f_min=1e-3)  # coarser than a spec's own: several curves, one figure
         L = loop_response(num, den, f, Ts)
         a1.semilogx(f, 20 * np.log10(np.abs(L)), f"C{i % 10}", lw=1.2, label=label)
         a2.semilogx(f, wrapped_phase_deg(L), f"C{i % 10}", lw=1.2)
@@ -309,6 +309,8 @@ def step_overlay(curves: list, unit: str, title: str = "") -> bytes:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     drawn_r = set()
     for i, (label, t, r, y, u) in enumerate(curves):
+        # thinned as the per-spec plots are (peaks kept): every design's full signals would dominate the drawing
+        t, r, y, u = _thin(np.column_stack([t, r, y, u]), 400).T
         key = (len(t), float(t[-1]), float(np.max(r)), float(np.min(r)))
         if key not in drawn_r:  # one reference line per distinct reference
             a1.plot(t, r, "k--", lw=0.8, label="reference" if not drawn_r else None)
