@@ -29,6 +29,7 @@ import json
 import math
 from pathlib import Path
 
+from ..errors import InputError
 from ..jsonio import dumps, number
 from .files import write_text_atomic
 
@@ -135,7 +136,6 @@ def _spec_path(cert: dict, controllers_dir: Path, specs: dict, stem: str) -> Pat
     for cand in (rel, controllers_dir.resolve().parent / rel):
         if cand.is_file():
             return cand
-    from ..errors import InputError
     raise InputError(f"{controllers_dir / (stem + '.json')}: its spec {rel} is not found, so its yield cannot be counted")
 
 
@@ -170,16 +170,21 @@ def update_yields(controllers_dir: str | Path, stems=None, executor=None, specs:
     old = read_yields(d)
     locks = _locks(d)
     entries = {s: e for s, e in old["entries"].items() if s in locks}
-    todo = [s for s in stale_yields(d, stems)]
-    jobs, owners = [], []
+    todo = stale_yields(d, stems)
+    jobs, owners, counted = [], [], []
     for s in todo:
         f, c = locks[s]
         ys = yield_set(c)
         if "own" in ys:  # counted by the compile that wrote the lock: no member to verify again
             u = _own_gain_set(c)
             entries[s] = _entry(lock_sha256(f), ys, u["passed_members"], u["samples"])
+            counted.append(s)
             continue
-        problem = load_problem(_spec_path(c, d, specs, s))
+        try:
+            problem = load_problem(_spec_path(c, d, specs, s))
+        except InputError as exc:  # the index still gets written: this design's yield shows as not counted
+            log(f"{s}: yield not counted: {exc}")
+            continue
         members = perturbed_plants(problem.plant, "gain", ys["samples"], ys["seed"], amount=ys["amount"])
         jobs.append((problem, {"controller": c["controller"], "method": c.get("method", "")}, members))
         owners.append(s)
@@ -190,6 +195,7 @@ def update_yields(controllers_dir: str | Path, stems=None, executor=None, specs:
         s = owners[i]
         k = sum(bool(m["passed"]) for m in members)
         entries[s] = _entry(lock_sha256(locks[s][0]), yield_set(locks[s][1]), k, len(members))
+        counted.append(s)
         log(f"{s}: yield {k}/{len(members)} under gain +/-20 % (lower bound {entries[s]['lower_bound']:.3f})")
     data = {"definition": _DEFINITION, "default_set": dict(GAIN_SET), "confidence": CONFIDENCE,
             "entries": {s: entries[s] for s in sorted(entries)}}
@@ -198,7 +204,7 @@ def update_yields(controllers_dir: str | Path, stems=None, executor=None, specs:
     if not f.is_file() or f.read_text(encoding="utf-8") != text:
         f.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(f, text)
-    return data, [s for s in todo]
+    return data, sorted(counted)
 
 
 def _steps(cert: dict):
