@@ -212,7 +212,7 @@ def index_markdown(entries: list[dict], ranking: dict | None = None) -> str:
             lines += ["", f"**Rig choice:** {g['choice']}", ""]
             lines += [f"![{im}]({im})" for im in g.get("images", [])]
             lines.append("")
-        lines += _left_out_text(ranking["left_out"])
+        lines += [f"- {t}" for t in _left_out_text(ranking["left_out"])]
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
