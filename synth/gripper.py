@@ -321,6 +321,11 @@ def _verify_finger(seq, fg: _Finger, tr):
     return checks, metrics
 
 
+def _g(x) -> str:
+    """A log line's number: 4 significant digits, or as it is (None: no contact)."""
+    return f"{x:.4g}" if isinstance(x, (int, float)) else str(x)
+
+
 def _finger_verdict(name: str, checks: list, messages: list) -> bool:
     """Whether every check of a finger passed; each failed one appended to ``messages`` with value and limit."""
     for c in checks:
@@ -381,7 +386,7 @@ def run_sequence(path: str | Path, out_dir: str | Path = "build", controllers: s
                          if lp.design.runner is not None}
         passed = _finger_verdict(fg.name, checks, messages)
         log(f"  {fg.name}: {'pass' if passed else 'FAIL'}; position {fg.pos.family}, force {fg.frc.family}; contact "
-            f"at {metrics['contact_time_s']} s, simulated in {sim_s * 1e3:.1f} ms")
+            f"at {_g(metrics['contact_time_s'])} s, simulated in {sim_s * 1e3:.1f} ms")
         rows.append({"name": fg.name, "passed": passed, "object_at": fg.object_at, "position_unit": punit,
                      "force_unit": funit, "position_plant": fg.pos.plant.name,
                      "force_plant": fg.frc.plant.name, "position_controller": fg.pos.cert,

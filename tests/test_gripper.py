@@ -76,7 +76,8 @@ def test_spec_given_to_sequence_says_what_to_run(tmp_path, capsys):
 
 # --- any family, per finger and per loop --------------------------------------------------------------------
 FAMILY_SEQS = {"lqr": ROOT / "sequences" / "gripper-pick-and-place-lqr.yaml",
-               "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc.yaml"}
+               "mpc": ROOT / "sequences" / "gripper-pick-and-place-mpc.yaml",
+               "best": ROOT / "sequences" / "gripper-pick-and-place-best.yaml"}
 
 
 @pytest.fixture(scope="module")
@@ -84,6 +85,25 @@ def family_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("seqfam")
     code = main(["sequence", *(str(p.relative_to(ROOT)) for p in FAMILY_SEQS.values()), "--out", str(out)])
     return code, {fam: json.loads((out / p.stem / "sequence.json").read_text()) for fam, p in FAMILY_SEQS.items()}
+
+
+def test_the_best_ranked_sequence_runs_the_ranking_choice_of_every_loop(family_runs):
+    """gripper-pick-and-place-best.yaml names, per finger and loop, the design the index ranks first (the rule:
+    pass, then the gain +/-20 % yield's lower bound, then worst settling), and it passes, bumpless."""
+    from synth.report.ranking import plant_groups, valid_yields
+    from synth.yamlio import read_yaml
+    locks = {p.stem: json.loads(p.read_text()) for p in (ROOT / "controllers").glob("*.json")}
+    groups, _ = plant_groups(locks, valid_yields(ROOT / "controllers"))
+    first = {g["plant"]: g["rows"][0]["name"] for g in groups}
+    doc = read_yaml(FAMILY_SEQS["best"], ValueError)
+    for f in doc["fingers"]:
+        for loop in ("position", "force"):
+            assert Path(f[f"{loop}_spec"]).stem == first[f["plants"][loop]], (f["name"], loop)
+    code, certs = family_runs
+    cert = certs["best"]
+    assert code == 0 and cert["passed"]
+    for f in cert["fingers"]:
+        assert f["metrics"]["switch_jump_max_V"] < 1e-9
 
 
 @pytest.mark.parametrize("fam", ["lqr", "mpc"])

@@ -149,15 +149,15 @@ def test_shared_specs_name_every_finger():
 
 
 def test_uncertainty_reports_carry_fraction_bound_and_worst_member():
-    for stem in ("ipmc1-position-pid", "ipmc1-position-pid-robust"):
+    for stem in ("ipmc1-position-pid", "ipmc1-position-robust"):
         for u in LOCKS[stem]["verification"]["uncertainty"]:
             assert u["samples"] == len(u["members"]) and 0 <= u["fraction_lower_bound"] <= u["fraction"] <= 1
             assert u["passed_members"] == sum(m["passed"] for m in u["members"])
             assert u["worst_member"]["member"] in {m["member"] for m in u["members"]}
-    rob = LOCKS["ipmc1-position-pid-robust"]["verification"]["uncertainty"][0]
+    rob = LOCKS["ipmc1-position-robust"]["verification"]["uncertainty"][0]
     assert rob["requirement"]["passed"] and rob["fraction_lower_bound"] >= 0.9
     # design members come from a stream of their own: none of them is among the verified members
-    design = {tuple(p["num"]) for p in LOCKS["ipmc1-position-pid-robust"]["plants"] if p["role"] == "design_sample"}
+    design = {tuple(p["num"]) for p in LOCKS["ipmc1-position-robust"]["plants"] if p["role"] == "design_sample"}
     assert design and not design & {tuple(m["num"]) for m in rob["members"]}
 
 

@@ -80,7 +80,8 @@ def robustness_price_text(cert: dict) -> str | None:
     return (f"Price of robustness: worst settling {_f(pr.get('settling_time_s_worst'))} s against "
             f"{_f(pr.get('nominal_settling_time_s_worst'))} s for the nominal design {pr['nominal_spec']}"
             + ("" if pr.get("nominal_passed") else " (which does not pass)")
-            + (f": {_f(given)} s given up." if given is not None else "."))
+            + ("." if given is None else f": {_f(given)} s given up." if given >= 0 else
+               f": {_f(-given)} s faster, nothing given up."))
 
 
 def _curve_link(cert: dict) -> str | None:
