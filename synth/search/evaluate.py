@@ -138,10 +138,12 @@ class ModalResponse:
         if np.any(mod):
             r = rows[mod]
             out[mod] -= np.sum(self.res[r] / (z[mod][:, None] - self.lam[r]), axis=1)
-        for i in np.flatnonzero(~mod):
-            k = rows[i]
-            x = np.linalg.solve(z[i] * np.eye(self.m) - b.A[k], b.By[k].astype(complex))
-            out[i] -= b.C[k] @ x
+        nm = np.flatnonzero(~mod)
+        if nm.size:  # one stacked solve: the same LAPACK solve per point, without a Python loop over the points
+            k = rows[nm]
+            M = z[nm][:, None, None] * np.eye(self.m) - b.A[k]
+            x = np.linalg.solve(M, b.By[k].astype(complex)[:, :, None])[:, :, 0]
+            out[nm] -= np.einsum("bi,bi->b", b.C[k].astype(complex), x)
         return out
 
 

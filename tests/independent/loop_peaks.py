@@ -101,6 +101,9 @@ def _maximum(fun, f) -> tuple:
     left = np.concatenate([[True], v[1:] >= v[:-1]])
     right = np.concatenate([v[:-1] >= v[1:], [True]])
     idx = np.flatnonzero(left & right)
+    # grid maxima below 90 % of the best cannot overtake it: the grid resolves every lightly damped pole
+    # (``_grid``), so refining moves a maximum by far less than that
+    idx = idx[v[idx] >= 0.9 * best]
     for i in idx[np.argsort(-v[idx], kind="stable")][:REFINE]:
         lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
         if hi > lo:
@@ -111,7 +114,8 @@ def _maximum(fun, f) -> tuple:
     return best, at
 
 
-def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | None = None, weight=None) -> dict:
+def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | None = None, weight=None,
+          only: tuple | None = None) -> dict:
     """Every closed-loop peak of the loop (see the module docstring).
 
     Parameters
@@ -124,6 +128,9 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
         Top of the plant's identified band, Hz (for the weight).
     weight : tuple of float, optional
         (in_band, beyond, from) of ``unmodelled_dynamics``, levels as fractions.
+    only : tuple of str, optional
+        Compute only these maxima (``complementary_peak``, ``disk_margin``, ``noise_gain``,
+        ``unmodelled_dynamics``): a Monte-Carlo member's requirements need just the spec's.
 
     Returns
     -------
@@ -134,7 +141,7 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
         |C S|, |W T|) as a function of frequency (Hz).
     """
     key = (tuple(map(float, plant_num)), tuple(map(float, plant_den)), tuple(map(float, c_num)),
-           tuple(map(float, c_den)), float(Ts), band_top_hz, weight)
+           tuple(map(float, c_den)), float(Ts), band_top_hz, weight, only)
     if key in _CACHE:
         return dict(_CACHE[key])
     nG, dG, nC, dC = (np.asarray(x, float) for x in (plant_num, plant_den, c_num, c_den))
@@ -146,7 +153,22 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
 
     # C and G evaluated each on its own: the expanded numL / (denL + numL) is conditioned like the product of
     # their conditions near z = 1 (ipmc1-force's loops lose ~4e-8 of |T| in double that way, ~1e-11 factor by factor)
+    coef = [list(map(float, p)) for p in (nC, dC, nG, dG)]
+
+    def horner(c, z):  # one point: plain Python is ~10x quicker than np.polyval on a 1-element array
+        acc = 0j
+        for a in c:
+            acc = acc * z + a
+        return acc
+
     def cg(x):
+        if x.size == 1:  # the refinement's single points (minimize_scalar)
+            z = -1.0 + 0j if x[0] >= nyq else complex(math.cos(2 * math.pi * x[0] * Ts), math.sin(2 * math.pi * x[0] * Ts))
+            with np.errstate(all="ignore"):
+                a, b, c_, d = (horner(cf, z) for cf in coef)
+                C = np.array([a / b if b != 0 else complex(math.inf, 0)])
+                G = np.array([c_ / d if d != 0 else complex(math.inf, 0)])
+                return C, G, C * G
         z = np.exp(2j * math.pi * x * Ts)
         z = np.where(x >= nyq, -1.0 + 0j, z)
         with np.errstate(all="ignore"):
@@ -176,18 +198,22 @@ def peaks(plant_num, plant_den, c_num, c_den, Ts: float, band_top_hz: float | No
     T = of_loop("T")
     funs = {"complementary_peak": T, "disk_margin": of_loop("D", 0.5), "noise_gain": of_loop("N")}
     res = {}
-    res["complementary_peak"], res["complementary_peak_hz"] = _maximum(T, f)
-    half, res["disk_margin_hz"] = _maximum(funs["disk_margin"], f)
-    alpha = 1.0 / half if half > 0 else math.inf
-    res["disk_margin_alpha"] = alpha
-    res["disk_margin_deg"] = math.degrees(2.0 * math.atan(alpha / 2.0))
-    if alpha >= 2.0:
-        res["disk_margin_gain_db"] = [-math.inf, math.inf]
-    else:
-        res["disk_margin_gain_db"] = [20.0 * math.log10((1 - alpha / 2) / (1 + alpha / 2)),
-                                      20.0 * math.log10((1 + alpha / 2) / (1 - alpha / 2))]
-    res["noise_gain"], res["noise_gain_hz"] = _maximum(funs["noise_gain"], f)
-    if weight is not None:
+    want = set(only) if only is not None else {"complementary_peak", "disk_margin", "noise_gain", "unmodelled_dynamics"}
+    if "complementary_peak" in want:
+        res["complementary_peak"], res["complementary_peak_hz"] = _maximum(T, f)
+    if "disk_margin" in want:
+        half, res["disk_margin_hz"] = _maximum(funs["disk_margin"], f)
+        alpha = 1.0 / half if half > 0 else math.inf
+        res["disk_margin_alpha"] = alpha
+        res["disk_margin_deg"] = math.degrees(2.0 * math.atan(alpha / 2.0))
+        if alpha >= 2.0:
+            res["disk_margin_gain_db"] = [-math.inf, math.inf]
+        else:
+            res["disk_margin_gain_db"] = [20.0 * math.log10((1 - alpha / 2) / (1 + alpha / 2)),
+                                          20.0 * math.log10((1 + alpha / 2) / (1 - alpha / 2))]
+    if "noise_gain" in want:
+        res["noise_gain"], res["noise_gain_hz"] = _maximum(funs["noise_gain"], f)
+    if weight is not None and "unmodelled_dynamics" in want:
         funs["unmodelled_dynamics"] = lambda x: weight_magnitude(x, weight, band_top_hz) * T(x)
         res["unmodelled_dynamics_peak"], res["unmodelled_dynamics_hz"] = _maximum(funs["unmodelled_dynamics"], f)
     # each function itself, for where a certificate says it binds (a maximum approached at DC, or flat, sits
@@ -209,7 +235,7 @@ def requirements(pm, c: dict, limits: dict, stable: bool) -> dict:
     if not asked:
         return {}
     w = weight_of(limits["unmodelled_dynamics"]) if limits.get("unmodelled_dynamics") is not None else None
-    p = peaks(pm.num, pm.den, c["num"], c["den"], pm.Ts, pm.band_hz[1], w)
+    p = peaks(pm.num, pm.den, c["num"], c["den"], pm.Ts, pm.band_hz[1], w, only=tuple(sorted(asked)))
     out = {}
     for n in asked:
         key, kind = LOOP_REQ_KEYS[n]

@@ -600,7 +600,7 @@ def test_changed_crossover_value(tmp_path):
     assert "[loop] crossover value (highest f with |L| >= 1, Hz)" in msg, msg
 
 
-ROBUST = "ipmc1-position-robust"         # gain set with design_corners: true
+ROBUST = "ipmc3-force-robust"            # gain set with design_corners: true (the quickest -robust lock to check)
 
 
 def test_changed_design_corner(tmp_path):

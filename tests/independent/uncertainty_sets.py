@@ -13,7 +13,8 @@ rebuilt here from the plant file and compared with the certificate's num/den.
 Gain interval (README: ``gain_interval`` of a ``perturb: gain`` set): the open interval (low, high) of
 plant-gain factors k containing 1 over which den_C den_G + k num_C num_G has every root inside the unit
 circle.  Re-derived here by scanning k geometrically from 1 outwards (steps of 1 %) until a root is on
-or outside the circle, then bisecting on the largest root modulus; no boundary within a factor of 1e6 of
+or outside the circle, then bisecting on the largest root modulus (the roots as eigenvalues of the loop's
+state matrix, C and G each in observable canonical form: see ``_closed_loop``); no boundary within a factor of 1e6 of
 1 counts as none (0 below, inf above).  Each end's frequency is the angle of the closed-loop root nearest
 the unit circle at that end.
 """
@@ -115,37 +116,71 @@ def zpk_rounding_problem(doc: dict, digits: int, seed: int, index: int, design: 
     return None
 
 
+def _observable(num, den) -> tuple:
+    """(A, B, C, D) of the proper num/den (descending powers of z) in observable canonical form."""
+    num = np.trim_zeros(np.asarray(num, float), "f")
+    den = np.trim_zeros(np.asarray(den, float), "f")
+    num, den = (num if num.size else np.zeros(1)) / den[0], den / den[0]
+    n = den.size - 1
+    num = np.concatenate([np.zeros(n + 1 - num.size), num])
+    d = float(num[0])
+    A = np.zeros((n, n))
+    if n:
+        A[:, 0] = -den[1:]
+        A[:-1, 1:] = np.eye(n - 1)
+    C = np.zeros(n)
+    if n:
+        C[0] = 1.0
+    return A, num[1:] - d * den[1:], C, d
+
+
 def _loop(numC, denC, numG, denG) -> tuple:
-    b = np.convolve(np.asarray(numC, float), np.asarray(numG, float))
-    a = np.convolve(np.asarray(denC, float), np.asarray(denG, float))
-    n = max(len(a), len(b))
-    return np.concatenate([np.zeros(n - len(a)), a]), np.concatenate([np.zeros(n - len(b)), b])
+    """Realisations of C (the feedback path, u = -C y) and G, each on its own."""
+    return _observable(numC, denC), _observable(numG, denG)
 
 
-def _roots(a, b, k):
-    c = np.trim_zeros(a + k * b, "f")
-    return np.roots(c) if c.size > 1 else np.zeros(0, complex)
+def _closed_loop(lp, k: float) -> np.ndarray:
+    """State matrix of the loop with the plant times k: x' = Ag x + Bg u, y = k (Cg x + Dg u), xc' = Ac xc - Bc y,
+    u = Cc xc - Dc y. Its eigenvalues are the closed-loop poles; factor by factor the realisations keep the
+    conditioning the expanded den_C den_G + k num_C num_G loses near z = 1 (5e-5 of root modulus for a PID's
+    integrator beside the slow poles of ipmc1-force)."""
+    (Ac, Bc, Cc, Dc), (Ag, Bg, Cg, Dg) = lp
+    n, m = Ag.shape[0], Ac.shape[0]
+    s = 1.0 / (1.0 + k * Dc * Dg)          # u = s (Cc xc - k Dc Cg x)
+    Ux, Uc = -s * k * Dc * Cg, s * Cc
+    Yx, Yc = k * Cg + k * Dg * Ux, k * Dg * Uc
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ag + np.outer(Bg, Ux)
+    M[:n, n:] = np.outer(Bg, Uc)
+    M[n:, :n] = -np.outer(Bc, Yx)
+    M[n:, n:] = Ac - np.outer(Bc, Yc)
+    return M
 
 
-def _rho(a, b, k) -> float:
-    r = _roots(a, b, k)
+def _roots(lp, k):
+    M = _closed_loop(lp, k)
+    return np.linalg.eigvals(M) if M.size else np.zeros(0, complex)
+
+
+def _rho(lp, k) -> float:
+    r = _roots(lp, k)
     return float(np.max(np.abs(r))) if r.size else 0.0
 
 
-def _end(a, b, step: float) -> float:
+def _end(lp, step: float) -> float:
     """The first factor from 1 outwards (times ``step`` each time) with a root on or outside the circle, bisected."""
     inside, k = 1.0, 1.0
     while True:
         nxt = k * step
         if nxt > SCAN_FAR or nxt < 1.0 / SCAN_FAR:
             return math.inf if step > 1 else 0.0
-        if _rho(a, b, nxt) >= 1.0:
+        if _rho(lp, nxt) >= 1.0:
             outside = nxt
             break
         inside = k = nxt
     for _ in range(200):
         mid = math.sqrt(inside * outside)
-        if _rho(a, b, mid) < 1.0:
+        if _rho(lp, mid) < 1.0:
             inside = mid
         else:
             outside = mid
@@ -156,14 +191,14 @@ def _end(a, b, step: float) -> float:
 
 def stable_gain_interval(numC, denC, numG, denG) -> tuple | None:
     """(low, high) of the factors k around 1 for which the loop with the plant times k is stable, or None."""
-    a, b = _loop(numC, denC, numG, denG)
-    if not _rho(a, b, 1.0) < 1.0:
+    lp = _loop(numC, denC, numG, denG)
+    if not _rho(lp, 1.0) < 1.0:
         return None
-    return _end(a, b, 1.0 / SCAN_STEP), _end(a, b, SCAN_STEP)
+    return _end(lp, 1.0 / SCAN_STEP), _end(lp, SCAN_STEP)
 
 
-def _end_hz(a, b, k: float, Ts: float) -> float:
-    r = _roots(a, b, k)
+def _end_hz(lp, k: float, Ts: float) -> float:
+    r = _roots(lp, k)
     z = r[int(np.argmin(np.abs(np.abs(r) - 1.0)))]
     return abs(float(np.angle(z))) / (2 * math.pi * Ts)
 
@@ -187,7 +222,7 @@ def check_gain_interval(cx, where: str, gi: dict, c: dict, base, amount: float, 
         cx.equal(w, "set_range_proven_stable", False, gi.get("set_range_proven_stable"))
         return
     lo, hi = mine
-    a, b = _loop(c["num"], c["den"], base.num, base.den)
+    lp = _loop(c["num"], c["den"], base.num, base.den)
     for name, k in (("low", lo), ("high", hi)):
         theirs = number(gi.get(name))
         if k in (0.0, math.inf) or theirs in (0.0, math.inf):
@@ -195,9 +230,9 @@ def check_gain_interval(cx, where: str, gi: dict, c: dict, base, amount: float, 
             if not (k == theirs or (k == 0.0 and theirs < 1.0 / SCAN_FAR) or (k == math.inf and theirs > SCAN_FAR)):
                 cx.fail(w, name, k, theirs, "an end of the stable interval (bisection on max |root|)")
             continue
-        cx.close(w, name, k, theirs, rtol=END_RTOL, atol=0, note="bisection on max |root| of den + k num")
+        cx.close(w, name, k, theirs, rtol=END_RTOL, atol=0, note="bisection on max |closed-loop pole|")
         hz = gi.get(f"{name}_hz")
         if hz is not None:
-            cx.close(w, f"{name}_hz", _end_hz(a, b, k, base.Ts), number(hz), rtol=0, atol=END_HZ_TOL * 0.5 / base.Ts,
+            cx.close(w, f"{name}_hz", _end_hz(lp, k, base.Ts), number(hz), rtol=0, atol=END_HZ_TOL * 0.5 / base.Ts,
                      note="angle of the closed-loop root on the unit circle at that end")
     cx.equal(w, "set_range_proven_stable", bool(lo < lo_s and hi_s < hi), gi.get("set_range_proven_stable"))
