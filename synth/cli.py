@@ -352,15 +352,16 @@ def cmd_report(args) -> int:
     return 0
 
 
-def _resolve_executor(args) -> None:
-    """Fill ``args.jobs`` and ``args.dask`` from the flags, else from [tool.synth] in ./pyproject.toml."""
+def _resolve_executor(args, default_jobs=lambda: 1) -> None:
+    """Fill ``args.jobs`` and ``args.dask`` from the flags, else from [tool.synth] in ./pyproject.toml, else
+    ``default_jobs()``."""
     from .executor import project_config
     # [tool.synth] of the project the (first) spec belongs to; without a spec, of the current directory's
     here = (getattr(args, "specs", None) or [getattr(args, "spec", None) or "."])[0]
     cfg = project_config(Path(here).parent if Path(here).is_file() else here) if args.jobs is None or not args.dask \
         else {}
     if args.jobs is None:
-        args.jobs = cfg.get("jobs", 1)
+        args.jobs = cfg["jobs"] if "jobs" in cfg else default_jobs()
         if not isinstance(args.jobs, int) or isinstance(args.jobs, bool):
             raise InputError("pyproject.toml [tool.synth] jobs must be an integer")
     if args.jobs < 1:
@@ -376,11 +377,12 @@ def _resolve_executor(args) -> None:
 
 
 def cmd_robust(args) -> int:
-    _resolve_executor(args)
+    from .robust import default_jobs, parse_perturbation, robustness_report
+    _resolve_executor(args, lambda: default_jobs(args.spec, args.controllers, args.samples))
     from .executor import open_executor
-    from .robust import parse_perturbation, robustness_report
     kind, amount, digits = parse_perturbation(args.perturb)
-    with open_executor(args.jobs, args.dask, args.dask_timeout_s) as ex:
+    # the workers import the member verification while this process loads the spec and the certificate
+    with open_executor(args.jobs, args.dask, args.dask_timeout_s, preload=("synth.verify.montecarlo",)) as ex:
         rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed, digits=digits,
                                 executor=ex)
     if args.json:
@@ -646,7 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="gain:PCT, pole_radius:PCT, time_constant:PCT, rounding:DIGITS or interval (default gain:10)")
     a.add_argument("--samples", type=int, default=200)
     a.add_argument("--seed", type=int, default=0)
-    a.add_argument("--jobs", "-j", type=int, default=None, help="verify member chunks on this many local processes")
+    a.add_argument("--jobs", "-j", type=int, default=None,
+                   help="verify member chunks on this many local processes (default: [tool.synth] jobs; else, for a "
+                        "controller run sample by sample (MPC), one per 10 members up to one per core; else 1)")
     a.add_argument("--dask", metavar="ADDRESS", help="verify member chunks on the Dask scheduler at ADDRESS")
     a.add_argument("--controllers", default="controllers")
     a.add_argument("--json", action="store_true")

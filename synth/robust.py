@@ -16,7 +16,7 @@ from .spec.load import load_problem
 from .spec.schema import UncertaintySet
 from .verify.montecarlo import clopper_pearson_lower, uncertainty_report, verify_members
 
-__all__ = ["perturbed_plants", "robustness_report", "clopper_pearson_lower", "parse_perturbation"]
+__all__ = ["perturbed_plants", "robustness_report", "clopper_pearson_lower", "parse_perturbation", "default_jobs"]
 
 
 def parse_perturbation(text: str) -> tuple[str, float | None, int | None]:
@@ -35,6 +35,31 @@ def parse_perturbation(text: str) -> tuple[str, float | None, int | None]:
     except ValueError:
         pass
     raise InputError(f"--perturb: expected gain:PCT, pole_radius:PCT, time_constant:PCT, rounding:DIGITS or interval, found {text!r}")
+
+
+MEMBERS_PER_JOB = 10  # members of a sample-by-sample law that repay starting one more worker process
+
+
+def default_jobs(spec: str | Path, controllers_dir: str | Path = "controllers", n: int = 2) -> int:
+    """Local processes ``synth robust`` uses when neither ``--jobs`` nor ``[tool.synth] jobs`` says.
+
+    For a controller run sample by sample (a family that rebuilds its law from the certificate: the
+    MPC, whose members each run QPs and cost up to seconds) one process per :data:`MEMBERS_PER_JOB`
+    members, up to one per core: a worker costs seconds to start (its imports), which fewer members
+    would not repay. 1 for a linear controller (every member in one batch evaluation, faster than
+    starting a pool) and when the certificate cannot be read (the report then says why).
+    """
+    import os
+
+    from .families import REGISTRY
+    try:
+        entry = read_certificate(Path(controllers_dir) / f"{Path(spec).stem}.json")["controller"]
+        fam = REGISTRY.get(entry["type"])
+    except (InputError, KeyError, TypeError):  # no or a broken lock: robustness_report says why, located
+        return 1
+    if getattr(fam, "rebuild", None) is None:
+        return 1
+    return max(1, min(os.cpu_count() or 1, int(n) // MEMBERS_PER_JOB))
 
 
 def robustness_report(spec: str | Path, controllers_dir: str | Path = "controllers", kind: str = "gain",

@@ -67,6 +67,7 @@ from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, Design, EngineOptions, Tightening, default_bound, engine_report, noise_figures,
                    run_engine, user_bound)
+from .mpc_loop import run_loop
 from .scales import plant_scales
 
 __all__ = ["MPCConfig", "MPCController", "mpc_design", "synthesize", "EMBEDDED_FORM", "EMBEDDED_SETTINGS",
@@ -286,26 +287,7 @@ class MPCController:
             dU[0] -= self.u_prev
             ok = np.all(np.abs(dU) <= self.slew * self.Ts + 1e-12)
         if not ok:
-            f = -(self.Hfull @ U)  # the QP's linear term: U_unc = -H^-1 f
-            if self.slew is None:  # the box is constant: only q changes (as the exported C law does)
-                self.solver.update(q=f)
-            else:
-                self.solver.update(q=f, l=self._lower(self.u_prev), u=self._upper(self.u_prev))
-            self.solver.warm_start(x=np.concatenate([self.plan[1:], self.plan[-1:]]))
-            res = self.solver.solve(raise_error=False)
-            st = self.stats
-            st.osqp_calls += 1
-            st.osqp_iters_max = max(st.osqp_iters_max, int(res.info.iter))
-            st.qp_log.append((self.k, int(res.info.iter), int(res.info.status_val)))
-            if res.info.status_val == 1 and res.x is not None and np.all(np.isfinite(res.x)):
-                # on the limit: x is ADMM's iterate, within the primal tolerance of the box point z (which is on
-                # the limit wherever that bound is active); an entry that close to a limit is put on it
-                U = np.asarray(res.x, float)
-                U = np.where(U >= self.umax - self.snap, self.umax, np.where(U <= self.umin + self.snap, self.umin, U))
-            else:
-                st.failures += 1
-                st.fallback_samples.append(self.k)
-                U = np.concatenate([self.plan[1:], self.plan[-1:]])
+            U = self._qp_plan(U, self.u_prev, self.plan)
         u = min(max(float(U[0]), self.umin), self.umax)
         self.plan = U
         self.xa = self.Aa @ xf + self.Ba0 * u
@@ -313,6 +295,60 @@ class MPCController:
         self.k += 1
         self.stats.times_s.append(time.perf_counter() - t0)
         return u
+
+    def raw_solver(self):
+        """OSQP's compiled solver inside ``self.solver``, or None (a wrapped solver: choose_osqp_rho's probe).
+
+        Called directly it makes the calls OSQP's Python interface makes (update_data_vec, warm_start,
+        solve; the bounds are finite, so the interface's clamp to OSQP's infinity is a no-op), without the
+        interface's own cost, which is more than a warm-started solve of a short horizon takes (it copies
+        every info field into a new namespace at each solve).
+        """
+        return getattr(self.solver, "_solver", None) if type(self.solver) is osqp.OSQP else None
+
+    def run(self, plant: DiscreteSS, t, r, **signals):
+        """The closed loop with ``plant`` from rest, the closed-form samples compiled (:func:`.mpc_loop.run_loop`):
+        the run :func:`synth.sim.runner.simulate_runner` makes with :meth:`step`, without per-sample times."""
+        return run_loop(self, plant, t, r, **signals)
+
+    def _qp_plan(self, U, u_prev: float, plan, raw=None):
+        """The plan of a sample whose closed form ``U`` misses a bound: OSQP's (snapped), or the fallback.
+
+        ``u_prev`` is the previous applied voltage (V), ``plan`` the previous plan (the warm start and the
+        fallback, shifted). Counts the solve in ``stats`` at sample ``self.k``. ``raw``: the compiled solver
+        inside ``self.solver`` (:meth:`raw_solver`), called directly (the compiled loop); None: OSQP's
+        Python interface (:meth:`step`).
+        """
+        f = -(self.Hfull @ U)  # the QP's linear term: U_unc = -H^-1 f
+        warm = np.concatenate([plan[1:], plan[-1:]])
+        if raw is not None:
+            if self.slew is None:
+                raw.update_data_vec(q=f, l=None, u=None)
+            else:
+                raw.update_data_vec(q=f, l=self._lower(u_prev), u=self._upper(u_prev))
+            raw.warm_start(warm, None)
+            raw.solve()
+            status, iters, x = int(raw.info.status_val), int(raw.info.iter), raw.solution.x
+        else:  # OSQP's Python interface: step's (and a wrapped solver's, choose_osqp_rho's probe)
+            if self.slew is None:  # the box is constant: only q changes (as the exported C law does)
+                self.solver.update(q=f)
+            else:
+                self.solver.update(q=f, l=self._lower(u_prev), u=self._upper(u_prev))
+            self.solver.warm_start(x=warm)
+            res = self.solver.solve(raise_error=False)
+            status, iters, x = int(res.info.status_val), int(res.info.iter), res.x
+        st = self.stats
+        st.osqp_calls += 1
+        st.osqp_iters_max = max(st.osqp_iters_max, iters)
+        st.qp_log.append((self.k, iters, status))
+        if status == 1 and x is not None and np.all(np.isfinite(x)):
+            # on the limit: x is ADMM's iterate, within the primal tolerance of the box point z (which is on
+            # the limit wherever that bound is active); an entry that close to a limit is put on it
+            U = np.asarray(x, float)
+            return np.where(U >= self.umax - self.snap, self.umax, np.where(U <= self.umin + self.snap, self.umin, U))
+        st.failures += 1
+        st.fallback_samples.append(self.k)
+        return warm
 
     def law(self) -> dict:
         """Everything the QP law needs, as plain data (the certificate's ``controller.law``)."""

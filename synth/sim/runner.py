@@ -18,7 +18,7 @@ __all__ = ["simulate_runner"]
 
 
 def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=None, noise=None,
-                    load=None) -> Trajectory:
+                    load=None, timed: bool = True) -> Trajectory:
     """Run ``runner.step(r, y_meas) -> u_cmd`` in the loop with ``plant`` (the runner is reset first).
 
     Parameters
@@ -35,6 +35,11 @@ def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=No
         Output disturbance and measurement noise (output unit).
     load : ndarray, optional
         Load at the plant's input, V: added to the applied voltage (after the saturation and the delay line).
+    timed : bool
+        Every sample through ``runner.step``, which times itself (the build certificate's step times). False:
+        a runner with a compiled loop of its own, ``run(plant, t, r, u_limits=, disturbance=, noise=, load=)``
+        (the MPC's, :meth:`synth.families.mpc.MPCController.run`), runs that instead: the same law to rounding,
+        many times faster, no per-sample times.
 
     Returns
     -------
@@ -42,6 +47,8 @@ def simulate_runner(plant: DiscreteSS, runner, t, r, *, u_limits, disturbance=No
     """
     if plant.D != 0:
         raise ValueError("a sample-by-sample controller needs a strictly proper plant")
+    if not timed and hasattr(runner, "run"):
+        return runner.run(plant, t, r, u_limits=u_limits, disturbance=disturbance, noise=noise, load=load)
     N = len(r)
     d = np.zeros(N) if disturbance is None else np.asarray(disturbance, float)
     w = np.zeros(N) if noise is None else np.asarray(noise, float)

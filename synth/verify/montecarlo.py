@@ -30,6 +30,7 @@ __all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "uncerta
            "failure_breakdown", "gain_set_proof"]
 
 CHUNK = 100  # members per task: large enough to amortise shipping the problem, small enough to spread
+CHUNKS_PER_WORKER = 4  # on a pool: tasks per worker, so that a chunk of slow (saturating) members does not run alone
 
 
 def clopper_pearson_lower(k: int, n: int, confidence: float = 0.95) -> float:
@@ -102,15 +103,24 @@ def _verify_chunk(task) -> list:
     design = design_from_entry(cert_part["controller"], problem, cert_part.get("method", ""))
     if design.runner is None:
         return _batch_summaries(problem, design, plants)
-    return [member_summary(p, verify(problem.with_plant(p), design), problem) for p in plants]
+    # timed False: an MPC's members run its compiled loop (the same law; the step times are the build's, not theirs)
+    return [member_summary(p, verify(problem.with_plant(p), design, timed=False), problem) for p in plants]
 
 
 def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
-    """Summaries of ``plants`` verified against the controller ``cert_part`` describes, in member order."""
+    """Summaries of ``plants`` verified against the controller ``cert_part`` describes, in member order.
+
+    In this process the members go in chunks of :data:`CHUNK`; on an executor with several workers in
+    chunks of at most that many and about :data:`CHUNKS_PER_WORKER` per worker (each chunk rebuilds the
+    controller once; members differ a great deal in cost, a saturating one running a QP every sample).
+    Where a chunk ran changes no result.
+    """
     plants = list(plants)
     # ship the nominal problem alone: the members of every set would otherwise travel with each chunk
     nominal = problem.with_plant(problem.plant)
-    tasks = [(nominal, cert_part, plants[i:i + CHUNK]) for i in range(0, len(plants), CHUNK)]
+    workers = int(getattr(executor, "workers", 1) or 1) if executor is not None else 1
+    size = CHUNK if workers <= 1 else max(1, min(CHUNK, math.ceil(len(plants) / (CHUNKS_PER_WORKER * workers))))
+    tasks = [(nominal, cert_part, plants[i:i + size]) for i in range(0, len(plants), size)]
     mapper = executor.map if executor is not None else map
     out = []
     for chunk in mapper(_verify_chunk, tasks):

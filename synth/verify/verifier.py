@@ -246,12 +246,16 @@ def objective_value(problem: DesignProblem, ver: Verification) -> float:
     return total
 
 
-def simulate_scenario(problem: DesignProblem, design: Design, sc):
-    """Run one scenario of ``problem`` with ``design`` (true saturation, noise, disturbance)."""
+def simulate_scenario(problem: DesignProblem, design: Design, sc, timed: bool = True):
+    """Run one scenario of ``problem`` with ``design`` (true saturation, noise, disturbance).
+
+    ``timed`` False lets a sample-by-sample law run its compiled loop (no per-sample times:
+    :func:`synth.sim.runner.simulate_runner`).
+    """
     if design.runner is not None:
         from ..sim.runner import simulate_runner
         return simulate_runner(problem.plant_ss(), design.runner, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
-                               disturbance=sc.disturbance, noise=sc.noise, load=sc.load)
+                               disturbance=sc.disturbance, noise=sc.noise, load=sc.load, timed=timed)
     return simulate(problem.plant_ss(), design.controller, sc.t, sc.r, u_limits=(problem.u_min, problem.u_max),
                     disturbance=sc.disturbance, noise=sc.noise, anti_windup=design.anti_windup, load=sc.load)
 
@@ -285,12 +289,16 @@ def rig_metrics(problem: DesignProblem, design: Design, sc, y) -> dict:
     return out
 
 
-def verify(problem: DesignProblem, design: Design) -> Verification:
+def verify(problem: DesignProblem, design: Design, *, timed: bool = True) -> Verification:
     """Check ``design`` against every requirement of ``problem`` by its exact definition.
 
     On a multi-plant problem every member is verified on its own and the results are
     merged: scenario names get ``@<plant>``, loop requirements carry the plant, the
     verdict is the conjunction, and ``loop`` is the nominal plant's analysis.
+
+    ``timed`` False: a sample-by-sample law (an MPC) runs its compiled loop, the same law to
+    rounding (:mod:`synth.families.mpc_loop`), and its scenarios carry no step times (``timing``
+    empty): the Monte-Carlo members' verification, where nothing reads them.
 
     Returns
     -------
@@ -298,8 +306,8 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
         Per-scenario trajectories, metrics and requirement verdicts, and the loop analysis.
     """
     if not problem.multi_plant:
-        return _verify_one(problem, design)
-    parts = [(p.name, _verify_one(problem.with_plant(p), design)) for p in problem.members]
+        return _verify_one(problem, design, timed)
+    parts = [(p.name, _verify_one(problem.with_plant(p), design, timed)) for p in problem.members]
     scenarios, freq = [], []
     for name, v in parts:
         for s in v.scenarios:
@@ -309,7 +317,7 @@ def verify(problem: DesignProblem, design: Design) -> Verification:
     return Verification(scenarios, parts[0][1].loop, freq, members=parts)
 
 
-def _verify_one(problem: DesignProblem, design: Design) -> Verification:
+def _verify_one(problem: DesignProblem, design: Design, timed: bool = True) -> Verification:
     plant = problem.plant
     unit = plant.output_unit
     loop = analyze_loop(plant.num, plant.den, design.num, design.den, plant.Ts, plant.band_hz,
@@ -359,7 +367,7 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
     results = []
     # the spec's scenarios, then the amplitude checks of the design (synth.amplitude): judged the same way
     for sc in tuple(problem.scenarios) + tuple(amplitude_scenarios(problem, design)):
-        tr = simulate_scenario(problem, design, sc)
+        tr = simulate_scenario(problem, design, sc, timed)
         timing = {}
         rq = sc.requirements
         reqs = []
@@ -415,9 +423,11 @@ def _verify_one(problem: DesignProblem, design: Design) -> Verification:
             # wall-clock per-sample times depend on the machine: reported beside the certificate, never in it
             ms = np.asarray(st.times_s) * 1e3
             budget = design.parameters.get("solve_time_budget_ms")
-            timing = {"controller_step_ms_max": float(ms.max()), "controller_step_ms_p99": float(np.percentile(ms, 99)),
-                      "controller_step_ms_median": float(np.median(ms)), "solve_time_budget_ms": budget,
-                      "p99_within_budget": None if budget is None else bool(np.percentile(ms, 99) <= budget)}
+            if ms.size:  # none from a compiled run (timed False)
+                timing = {"controller_step_ms_max": float(ms.max()),
+                          "controller_step_ms_p99": float(np.percentile(ms, 99)),
+                          "controller_step_ms_median": float(np.median(ms)), "solve_time_budget_ms": budget,
+                          "p99_within_budget": None if budget is None else bool(np.percentile(ms, 99) <= budget)}
         results.append(ScenarioResult(sc.name, plant.name, sc.t, sc.r, tr.y, tr.u, tr.u_cmd, metrics, reqs,
                                       timing=timing))
     return Verification(results, loop, freq)
