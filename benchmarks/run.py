@@ -6,7 +6,8 @@ Sections: design quality against the independent reference search (PID, LQR) and
 grid; synthesis speed (in-process and whole-process medians of REPS runs, one run of the old NLP
 path, one `make compile` of the suite on a copy of the tree); simulator throughput with the
 kernel of the pre-restructuring commit measured in the same session; MPC per-sample times;
-settling against the physical limit. Every timing is a median of REPS runs (default 5) unless
+`synth robust` of the MPCs over 100 members (against the commit before the compiled loop, and where
+the time goes); settling against the physical limit. Every timing is a median of REPS runs (default 5) unless
 the table says otherwise; the JSON of every section goes to build/bench/results.json.
 ``--quick`` (for trying the script) runs the reference with 3 000 evaluations and one spec per
 family, and the public PID benchmark batch (``bench_batch.py``) on one plant per family instead
@@ -195,6 +196,7 @@ def batch_section(rows: list) -> list:
 def main(reps: int = 5, quick: bool = False) -> None:
     import bench_batch
     import bench_mpc
+    import bench_robust_mpc
     import bench_simulator
     import bench_synthesis
     import mpc_reference
@@ -215,6 +217,8 @@ def main(reps: int = 5, quick: bool = False) -> None:
     results["simulator"] = bench_simulator.run(reps)
     results["kernel_ab"] = bench_simulator.kernel_against(KERNEL_BASELINE, max(reps, 5))
     results["mpc_steps"] = bench_mpc.run(reps)
+    # whole processes of up to a minute each (the baseline's: two): at most 3 of each
+    results["robust_mpc"] = bench_robust_mpc.run(min(reps, 3))
     results["batch"] = bench_batch.run(ROOT / "build" / "bench" / "batch", jobs=2,
                                        stems=bench_batch.REPRESENTATIVES if quick else None)
     lines = ["# Benchmarks", "",
@@ -225,6 +229,7 @@ def main(reps: int = 5, quick: bool = False) -> None:
     lines += speed_section(results["synthesis"], reps)
     lines += simulator_section(results["simulator"], results["kernel_ab"])
     lines += mpc_step_section(results["mpc_steps"])
+    lines += bench_robust_mpc.section(results["robust_mpc"])
     import bench_export
     lines += ["## C export: step times (C vs Python, us per sample)", "", bench_export.run(), ""]
     lines += limits_section()

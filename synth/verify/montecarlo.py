@@ -18,6 +18,7 @@ does not depend on where a chunk ran.
 from __future__ import annotations
 
 import math
+import uuid
 
 import numpy as np
 
@@ -96,11 +97,23 @@ def _batch_summaries(problem, design, plants) -> list:
     return out
 
 
+_LAW: dict = {}  # this process's last rebuilt controller, by the token of the verify_members call it serves
+
+
 def _verify_chunk(task) -> list:
-    """Worker: rebuild the controller from its certificate entry and verify each member plant."""
+    """Worker: rebuild the controller from its certificate entry and verify each member plant.
+
+    A worker that runs several chunks of one :func:`verify_members` call (the same token) rebuilds the
+    controller once: an MPC's rebuild (prediction matrices, DARE, OSQP's setup, the linear law's minimal
+    realisation) costs a few tenths of a second, and every run starts from rest (``reset``) whatever ran before.
+    """
     from .verifier import verify
-    problem, cert_part, plants = task
-    design = design_from_entry(cert_part["controller"], problem, cert_part.get("method", ""))
+    problem, cert_part, plants, token = task
+    design = _LAW.get(token)
+    if design is None:
+        design = design_from_entry(cert_part["controller"], problem, cert_part.get("method", ""))
+        _LAW.clear()
+        _LAW[token] = design
     if design.runner is None:
         return _batch_summaries(problem, design, plants)
     # timed False: an MPC's members run its compiled loop (the same law; the step times are the build's, not theirs)
@@ -120,7 +133,8 @@ def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
     nominal = problem.with_plant(problem.plant)
     workers = int(getattr(executor, "workers", 1) or 1) if executor is not None else 1
     size = CHUNK if workers <= 1 else max(1, min(CHUNK, math.ceil(len(plants) / (CHUNKS_PER_WORKER * workers))))
-    tasks = [(nominal, cert_part, plants[i:i + size]) for i in range(0, len(plants), size)]
+    token = uuid.uuid4().hex  # one controller for every chunk of this call (_verify_chunk)
+    tasks = [(nominal, cert_part, plants[i:i + size], token) for i in range(0, len(plants), size)]
     mapper = executor.map if executor is not None else map
     out = []
     for chunk in mapper(_verify_chunk, tasks):
