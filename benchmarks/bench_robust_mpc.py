@@ -4,8 +4,8 @@
 
 For ipmc1-position-mpc and ipmc2-force-mpc (``--perturb gain:20 --samples 100 --seed 0``):
 
-* whole ``synth robust`` processes, median of REPS: as it runs by default (one worker per core for
-  an MPC) and in one process (``--jobs 1``); and once, in one process, the tree of
+* whole ``synth robust`` processes, median of REPS: as it runs by default (for an MPC one worker
+  per 10 members, up to one per core) and in one process (``--jobs 1``); and once, in one process, the tree of
   :data:`BASELINE` (the commit before the compiled loop), whose reports must be the same member for
   member (numbers to :data:`synth.lock.VERIFY_REL_TOL`);
 * where the time of one in-process, one-worker run goes: rebuilding the law, the members' loop
@@ -184,8 +184,8 @@ def section(res: dict) -> list:
     """The RESULTS.md section of :func:`run`'s result."""
     lines = ["## `synth robust` of an MPC over 100 members", "",
              f"`synth robust SPEC {res['args']}` as a whole process, {res['cores']} cores (load average "
-             f"{res['load_before']:.1f} before, {res['load_after']:.1f} after). Default: one worker per core for an "
-             f"MPC; baseline: commit {BASELINE} (before the compiled loop; one process, its default), one run. "
+             f"{res['load_before']:.1f} before, {res['load_after']:.1f} after: other work shares the cores). Default: "
+             f"for an MPC one worker per 10 members, up to one per core (here 2); baseline: commit {BASELINE} (before the compiled loop; one process, its default), one run. "
              f"Target <= {TARGET_S:g} s by default.", "",
              "| spec | default (s) | one process (s) | baseline (s) | members passing | same reports as the baseline |",
              "|---|---|---|---|---|---|"]

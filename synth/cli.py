@@ -381,8 +381,9 @@ def cmd_robust(args) -> int:
     _resolve_executor(args, lambda: default_jobs(args.spec, args.controllers, args.samples))
     from .executor import open_executor
     kind, amount, digits = parse_perturbation(args.perturb)
-    # the workers import the member verification while this process loads the spec and the certificate
-    with open_executor(args.jobs, args.dask, args.dask_timeout_s, preload=("synth.verify.montecarlo",)) as ex:
+    # the workers import the member verification (and python-control, which rebuilding an MPC needs: a second of
+    # CPU) while this process loads the spec and the certificate and draws the members
+    with open_executor(args.jobs, args.dask, args.dask_timeout_s, preload=("synth.verify.montecarlo", "control")) as ex:
         rep = robustness_report(args.spec, args.controllers, kind, amount, args.samples, args.seed, digits=digits,
                                 executor=ex)
     if args.json:

@@ -6,9 +6,10 @@ solution (the module docstring of :mod:`synth.families.mpc`). Those samples are 
 algebra, and in Python each costs far more in interpreter overhead than in arithmetic. Here a
 numba kernel runs the plant (:class:`synth.sim.sample.PlantSampler`'s definition, its delay line
 included), the observer and the closed form sample by sample, and returns to Python only at a
-sample whose closed form violates a bound; Python then makes that sample's OSQP solve exactly as
-``step`` makes it (same linear term, bounds, warm start, snap and fallback; same solver object),
-and the kernel finishes the sample and carries on. So every QP that ``step`` would solve is solved,
+sample whose closed form violates a bound; Python then makes that sample's OSQP solve with
+``step``'s own code (same linear term, bounds, warm start, snap and fallback; the same solver
+object, called through OSQP's compiled solver rather than its Python interface:
+:meth:`~synth.families.mpc.MPCController.raw_solver`), and the kernel finishes the sample and carries on. So every QP that ``step`` would solve is solved,
 in the same order, from the same solver state: the law, its iteration counts and its fallbacks are
 the same. The arithmetic of the closed form is written out in loops instead of numpy's BLAS calls,
 so a trajectory agrees with the sample-by-sample run to rounding (tests/families/test_mpc_loop.py
