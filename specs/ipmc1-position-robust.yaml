@@ -67,8 +67,8 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
-    design_pool: 20          # after each design, the members of these 20 it fails join synthesis
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
+    design_pool: 60          # after each design, the members of these 60 it fails join synthesis
     min_pass_fraction: 90 %
   - name: time-constant-20pct      # the strip 20 % faster or slower
     perturb: time_constant
@@ -76,8 +76,8 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
-    design_pool: 20          # after each design, the members of these 20 it fails join synthesis
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
+    design_pool: 60          # after each design, the members of these 60 it fails join synthesis
     min_pass_fraction: 90 %
   - name: rounding-4digits         # the models the printed 4 digits of Table 4-1 cannot tell apart
     perturb: rounding
@@ -85,5 +85,6 @@ uncertainty:
     form: zpk              # Table 4-1: its digits pin the DC gain within 1 %; those of (4-22) leave 0.31-1.86x
     samples: 100
     seed: 1
-    design_samples: 2
+    design_samples: 0        # random design members: none; the pool's cutting planes instead
+    design_pool: 20
     min_pass_fraction: 90 %

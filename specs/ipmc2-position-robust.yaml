@@ -64,7 +64,7 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
     design_pool: 60          # after each design, the members of these 60 it fails join synthesis (20 missed
                              # the narrow band near x0.84 where the 106 Hz pair sits at the Nyquist frequency)
     min_pass_fraction: 90 %
@@ -74,7 +74,7 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
     design_pool: 60          # after each design, the members of these 60 it fails join synthesis (20 missed
                              # the narrow band near x0.84 where the 106 Hz pair sits at the Nyquist frequency)
     min_pass_fraction: 90 %
@@ -84,5 +84,6 @@ uncertainty:
     form: zpk              # Table 4-1: its digits pin the DC gain within 1 %; those of (4-22) leave 0.71-1.48x
     samples: 100
     seed: 1
-    design_samples: 2
+    design_samples: 0        # random design members: none; the pool's cutting planes instead
+    design_pool: 20
     min_pass_fraction: 90 %

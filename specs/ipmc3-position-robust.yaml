@@ -64,8 +64,8 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
-    design_pool: 20          # after each design, the members of these 20 it fails join synthesis
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
+    design_pool: 60          # after each design, the members of these 60 it fails join synthesis
     min_pass_fraction: 90 %
   - name: time-constant-20pct      # the strip 20 % faster or slower
     perturb: time_constant
@@ -73,13 +73,14 @@ uncertainty:
     samples: 100
     seed: 1
     design_corners: true
-    design_samples: 2
-    design_pool: 20          # after each design, the members of these 20 it fails join synthesis
+    design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
+    design_pool: 60          # after each design, the members of these 60 it fails join synthesis
     min_pass_fraction: 90 %
   - name: rounding-4digits         # the models the printed 4 digits of (4-22) cannot tell apart (DC gain within 2 %)
     perturb: rounding
     digits: 4
     samples: 100
     seed: 1
-    design_samples: 2
+    design_samples: 0        # random design members: none; the pool's cutting planes instead
+    design_pool: 20
     min_pass_fraction: 90 %

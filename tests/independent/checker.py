@@ -115,6 +115,7 @@ tolerances derived from the measured trajectory difference to synth's CSV (twice
 """
 from __future__ import annotations
 
+import cmath
 import copy
 import csv
 import hashlib
@@ -1355,9 +1356,23 @@ def _loop_margins(numL: np.ndarray, denL: np.ndarray, Ts: float, band_hz, f_min:
     z[f == nyq] = -1.0 + 0j
     L = _parts_resp(parts, z)
 
+    coefs = [([float(v) for v in np.atleast_1d(n_)], [float(v) for v in np.atleast_1d(d_)]) for n_, d_ in parts]
+
     def Lf(x):
-        zz = -1.0 + 0j if x >= nyq else np.exp(2j * math.pi * x * Ts)
-        return complex(_parts_resp(parts, np.array([zz]))[0])
+        # one point, by Horner in plain Python (the root finders call this thousands of times per loop; numpy on
+        # a 1-element array costs ~10x more); a zero denominator goes the array way (its inf/nan conventions)
+        zz = -1.0 + 0j if x >= nyq else cmath.exp(2j * math.pi * x * Ts)
+        out = 1.0 + 0j
+        for nc, dc in coefs:
+            a = b = 0j
+            for v in nc:
+                a = a * zz + v
+            for v in dc:
+                b = b * zz + v
+            if b == 0:
+                return complex(_parts_resp(parts, np.array([zz]))[0])
+            out *= a / b
+        return out
 
     def logabs(x):
         a = abs(Lf(x))

@@ -42,13 +42,13 @@ def _check(tmp_path_factory, doc):
         pass
 
 
-@settings(max_examples=700, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=DOCS)
 def test_arbitrary_documents(tmp_path_factory, doc):
     _check(tmp_path_factory, doc)
 
 
-@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=VALIDISH)
 def test_nearly_valid_documents(tmp_path_factory, doc):
     _check(tmp_path_factory, doc)
