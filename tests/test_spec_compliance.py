@@ -41,7 +41,12 @@ def test_every_spec_has_a_lock():
     assert {s.stem for s in SPECS} == set(LOCKS)
 
 
-@pytest.mark.parametrize("spec", SPECS, ids=[s.stem for s in SPECS])
+# the -robust specs' locks (three 100-member sets each) are re-verified by test_spec_compliance_robust.py, a file of
+# its own so that the suite's two processes share the work
+NOMINAL_SPECS = [s for s in SPECS if not s.stem.endswith("-robust")]
+
+
+@pytest.mark.parametrize("spec", NOMINAL_SPECS, ids=[s.stem for s in NOMINAL_SPECS])
 def test_committed_certificate_still_verifies(spec):
     ok, msgs = verify_locked(spec.relative_to(ROOT), ROOT / "controllers")
     assert ok, msgs

@@ -162,8 +162,9 @@ def verify_member_sets(jobs: list, executor=None) -> list:
     for j, (problem, part, plants) in enumerate(jobs):
         plants = list(plants)
         nominal = problem.with_plant(problem.plant)
+        token = uuid.uuid4().hex  # one controller per job, rebuilt once per worker (_verify_chunk)
         for i in range(0, len(plants), CHUNK):
-            tasks.append((nominal, part, plants[i:i + CHUNK]))
+            tasks.append((nominal, part, plants[i:i + CHUNK], token))
             owner.append(j)
     mapper = executor.map if executor is not None else map
     out = [[] for _ in jobs]

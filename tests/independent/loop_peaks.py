@@ -101,9 +101,10 @@ def _maximum(fun, f) -> tuple:
     left = np.concatenate([[True], v[1:] >= v[:-1]])
     right = np.concatenate([v[:-1] >= v[1:], [True]])
     idx = np.flatnonzero(left & right)
-    # grid maxima below 90 % of the best cannot overtake it: the grid resolves every lightly damped pole
-    # (``_grid``), so refining moves a maximum by far less than that
-    idx = idx[v[idx] >= 0.9 * best]
+    # grid maxima below 99 % of the best cannot overtake it: the grid is 0.1 % apart in frequency and resolves
+    # every lightly damped pole with 1001 points over +/-25 bandwidths (``_grid``), so refining raises a grid
+    # maximum by far less than 1 %
+    idx = idx[v[idx] >= 0.99 * best]
     for i in idx[np.argsort(-v[idx], kind="stable")][:REFINE]:
         lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
         if hi > lo:

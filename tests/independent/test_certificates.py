@@ -13,8 +13,10 @@ from .checker import DIFFS, certificate_files, check_certificate, diff_summary
 
 # the MPC certificates (their QP replays take most of the checker's time) are checked by
 # test_certificates_mpc.py, a file of its own so that the two test processes share the work
-CERTS = [p for p in certificate_files() if "-mpc" not in p.stem]
+CERTS = [p for p in certificate_files() if "-mpc" not in p.stem and not p.stem.endswith("-robust")]
 MPC_CERTS = [p for p in certificate_files() if "-mpc" in p.stem]
+# the -robust certificates (300 members and their design members each) by test_certificates_robust.py, likewise
+ROBUST_CERTS = [p for p in certificate_files() if p.stem.endswith("-robust") and "-mpc" not in p.stem]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -26,7 +28,8 @@ def _summary(tmp_path_factory):
 
 
 def test_there_are_certificates():
-    assert CERTS and len(CERTS) + len(MPC_CERTS) == len(certificate_files()), "no certificates in controllers/"
+    assert CERTS and len(CERTS) + len(MPC_CERTS) + len(ROBUST_CERTS) == len(certificate_files()), \
+        "no certificates in controllers/"
 
 
 @pytest.mark.parametrize("cert", CERTS, ids=[p.stem for p in CERTS])
