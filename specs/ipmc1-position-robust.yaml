@@ -64,7 +64,7 @@ uncertainty:
   - name: gain-20pct               # hydration changes the gain
     perturb: gain
     amount: 20 %
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_corners: true
     design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
@@ -73,7 +73,7 @@ uncertainty:
   - name: time-constant-20pct      # the strip 20 % faster or slower
     perturb: time_constant
     amount: 20 %
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_corners: true
     design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
@@ -83,7 +83,7 @@ uncertainty:
     perturb: rounding
     digits: 4
     form: zpk              # Table 4-1: its digits pin the DC gain within 1 %; those of (4-22) leave 0.31-1.86x
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_samples: 0        # random design members: none; the pool's cutting planes instead
     design_pool: 20

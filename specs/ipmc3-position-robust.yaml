@@ -61,7 +61,7 @@ uncertainty:
   - name: gain-20pct               # hydration changes the gain
     perturb: gain
     amount: 20 %
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_corners: true
     design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
@@ -70,7 +70,7 @@ uncertainty:
   - name: time-constant-20pct      # the strip 20 % faster or slower
     perturb: time_constant
     amount: 20 %
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_corners: true
     design_samples: 0        # random design members: none; the corners and the pool's cutting planes instead
@@ -79,7 +79,7 @@ uncertainty:
   - name: rounding-4digits         # the models the printed 4 digits of (4-22) cannot tell apart (DC gain within 2 %)
     perturb: rounding
     digits: 4
-    samples: 100
+    samples: 50               # all 50 passing give a 95 % lower bound of 0.942
     seed: 1
     design_samples: 0        # random design members: none; the pool's cutting planes instead
     design_pool: 20

@@ -303,7 +303,7 @@ def cmd_compile(args) -> int:
         rows.append({**summ, "spec": spec, "passed": res.passed, "expected_infeasible_ok": res.expected_infeasible_ok,
                      "family": c.get("controller", {}).get("type"),
                      "binding": binding_requirement(c),
-                     "solve_s": solve_s, "not_met": res.messages,
+                     "solve_s": solve_s if "verify_s" not in timing else timing["verify_s"], "not_met": res.messages,
                      # measured in the process that solved it; never in the lock (a lock must be reproducible)
                      "compile_s": c.get("timing", {}).get("wall_s"),
                      "lock": None if res.lock is None else ("kept" if res.lock.action == "keep" else
@@ -365,7 +365,8 @@ def _print_lock(res, lockfile: str) -> None:
 
 def _summary_table(rows):
     print()
-    print(f"{'spec':34s} {'family':7s} {'verdict':11s} {'settling s':>10s} {'PM deg':>7s} {'solve s':>8s}  binding")
+    # time: the solve's, or for an up-to-date lock the re-verification's (each spec's share of the compile)
+    print(f"{'spec':34s} {'family':7s} {'verdict':11s} {'settling s':>10s} {'PM deg':>7s} {'time s':>8s}  binding")
     for r in rows:
         if "error" in r:
             print(f"{Path(r['spec']).stem:34s} {'-':7s} {'ERROR':11s}")
