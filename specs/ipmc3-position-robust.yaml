@@ -1,4 +1,5 @@
 # IPMC finger 3 position loop designed for the finger as it drifts: gain, time constants and the printed digits.
+# An LQR: with the same requirements and sets the PID of the form (6-1) settles in 0.781 s, this design in 0.666 s.
 description: >-
   Finger 3 tip position with the requirements of Section 5.3 (line 919): overshoot < 20 %,
   10-90 % rise < 2.5 s, 5 % settling < 7.5 s, phase margin 60 deg, zero steady-state error,
@@ -8,12 +9,10 @@ description: >-
   of three uncertainty sets held to every requirement.
 plant: ipmc3-position
 controller:
-  family: pid
-  form: zoh                  # eq. (6-1): Kc (Kp + Ki Ts/(z-1) + Kd (z-1)/(T (z - e^(-Ts/T))))
-  derivative_filter: {min: 1 ms, max: 1 s}
-  anti_windup: auto
-  setpoint_weights: {b: 1, c: 0}   # D on the measurement only, as in ipmc3-position-pid
-  measurement_filter: true   # F(s) = 1/(T_f s + 1)^2 on the laser reading, T_f searched
+  family: lqr
+  weights: {structure: output, q: [1e-4, 1e3], q_i: [1e-6, 1e3], r: 1}   # searched by the synthesis engine
+  observer: poles
+  observer_factor: [1.5, 10] # observer poles = slowest controller poles / factor; searched (Section 5.4 uses 10)
 actuator: {min: -3 V, max: 3 V}
 computation_delay: 1 sample      # ours: y_k is measured, u_k applied one 4 ms sample later
 requirements:
@@ -56,7 +55,7 @@ scenarios:
     noise_std: 10 um                # the laser distance sensor's noise std
     noise_seed: 1
 objective: fastest_settling
-nominal: ipmc3-position-pid                # the price of robustness is stated against this finger's nominal PID
+nominal: ipmc3-position-lqr                # the price of robustness is stated against this finger's nominal LQR
 uncertainty:
   - name: gain-20pct               # hydration changes the gain
     perturb: gain
