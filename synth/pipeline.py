@@ -133,11 +133,7 @@ def solve_problem(problem: DesignProblem, log=lambda s: None, physical_limit: bo
             committed = lock[0] if decision.action == "keep" else refreshed_certificate(problem, lock[0], decision.check)
             cert, trajectories, messages = _kept(committed, decision, cert)
         cert["lock"] = to_plain(decision.to_dict())
-    drawn = None
-    if figures:
-        from .report.plots import render_plots
-        drawn = render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
-    return SolveOutcome(cert, trajectories, messages, drawn, decision, fresh)
+    return SolveOutcome(cert, trajectories, messages, _figures(figures, cert, problem, trajectories), decision, fresh)
 
 
 def up_to_date_outcome(problem: DesignProblem, committed: dict, figures: bool = False,
@@ -163,11 +159,15 @@ def up_to_date_outcome(problem: DesignProblem, committed: dict, figures: bool = 
             "versions": numerical_versions()}
     cert, trajectories, messages = _kept(base, dec, stub)
     cert["lock"] = to_plain(dec.to_dict())
-    drawn = None
-    if figures:
-        from .report.plots import render_plots
-        drawn = render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
-    return SolveOutcome(cert, trajectories, messages, drawn, dec, None)
+    return SolveOutcome(cert, trajectories, messages, _figures(figures, cert, problem, trajectories), dec, None)
+
+
+def _figures(figures: bool, cert: dict, problem: DesignProblem, trajectories: list) -> dict | None:
+    """The report's PNGs, drawn where the solve ran (a worker ships bytes, not matplotlib), or None."""
+    if not figures:
+        return None
+    from .report.plots import render_plots  # matplotlib only when figures are asked for
+    return render_plots(json.loads(dumps(cert)), problem.plant, trajectories)
 
 
 def _kept(committed: dict, decision: LockDecision, fresh: dict) -> tuple:
