@@ -112,7 +112,8 @@ def test_an_up_to_date_lock_is_verified_not_resolved_unless_asked(small, tmp_pat
     assert again["lock"]["action"] == "keep" and again["lock"]["fresh_objective"] is not None
     # a lock that no longer verifies is re-solved even without resolve
     broken = json.loads((ctl / "small-pid.json").read_text())
-    broken["verification"]["scenarios"][0]["requirements"][0]["value"] *= 1.5
+    settling = next(r for r in broken["verification"]["scenarios"][0]["requirements"] if r["name"] == "settling_time")
+    settling["value"] *= 1.5  # 0.2 s -> 0.3 s: far beyond the verify tolerance
     (ctl / "small-pid.json").write_text(json.dumps(broken))
     redone = compile_spec("tests/data/small-pid.yaml", tmp_path / "b3", ctl, report=False).certificate
     assert redone["lock"]["action"] == "write" and "no longer holds" in redone["lock"]["reason"]

@@ -320,20 +320,15 @@ def _uncertainty(spec: Spec, data, spath: str, plants: list, delay: int = 0):
                             position_of(data, key + ("form",), spath))
         amount = None if u.amount is None else u.amount / 100.0
         members = perturbed_plants(base, u.perturb, u.samples, u.seed, amount=amount, digits=u.digits, form=u.form)
-        pool = ()
-        if u.design_pool:
-            # the same design stream as the design samples: member d<i> is the i-th draw either way
-            drawn = perturbed_plants(base, u.perturb, u.design_samples + u.design_pool, u.seed, amount=amount,
-                                     digits=u.digits, stream="design", form=u.form)
-            pool = tuple(drawn[u.design_samples:])
-        sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base, pool))
+        # the design stream, a stream of its own so that the verification sample stays independent of what was
+        # designed on: its first design_samples members join synthesis, the next design_pool are the pool
+        drawn = perturbed_plants(base, u.perturb, u.design_samples + u.design_pool, u.seed, amount=amount,
+                                 digits=u.digits, stream="design", form=u.form) if u.design_samples + u.design_pool else []
+        sets.append(UncertaintySample(u.label, u, base.name, tuple(members), base, tuple(drawn[u.design_samples:])))
         if u.design_corners:
             from ..plant.uncertainty import corner_plants
             design.extend(corner_plants(base, u.perturb, amount))
-        if u.design_samples:
-            # drawn from a stream of their own: the verification sample stays independent of what was designed on
-            design.extend(perturbed_plants(base, u.perturb, u.design_samples, u.seed, amount=amount, digits=u.digits,
-                                           stream="design", form=u.form))
+        design.extend(drawn[:u.design_samples])
     return sets, design
 
 

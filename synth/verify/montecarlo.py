@@ -128,18 +128,7 @@ def verify_members(problem, cert_part: dict, plants, executor=None) -> list:
     controller once; members differ a great deal in cost, a saturating one running a QP every sample).
     Where a chunk ran changes no result.
     """
-    plants = list(plants)
-    # ship the nominal problem alone: the members of every set would otherwise travel with each chunk
-    nominal = problem.with_plant(problem.plant)
-    workers = int(getattr(executor, "workers", 1) or 1) if executor is not None else 1
-    size = CHUNK if workers <= 1 else max(1, min(CHUNK, math.ceil(len(plants) / (CHUNKS_PER_WORKER * workers))))
-    token = uuid.uuid4().hex  # one controller for every chunk of this call (_verify_chunk)
-    tasks = [(nominal, cert_part, plants[i:i + size], token) for i in range(0, len(plants), size)]
-    mapper = executor.map if executor is not None else map
-    out = []
-    for chunk in mapper(_verify_chunk, tasks):
-        out.extend(chunk)
-    return out
+    return verify_member_sets([(problem, cert_part, plants)], executor)[0]
 
 
 def verify_member_sets(jobs: list, executor=None) -> list:
@@ -151,20 +140,24 @@ def verify_member_sets(jobs: list, executor=None) -> list:
         Per controller: its problem, its certificate part (``controller``, ``method``) and its member plants.
     executor : synth.executor.Executor, optional
         Where the chunks run (default: this process). The chunks of every job are submitted together, so a
-        pool verifies several controllers at once instead of one controller's single chunk at a time.
+        pool verifies several controllers at once instead of one controller's single chunk at a time; each
+        job is chunked as :func:`verify_members` says.
 
     Returns
     -------
     list of list of dict
         Per job, in job order, the summaries of its members in member order (as :func:`verify_members`).
     """
+    workers = int(getattr(executor, "workers", 1) or 1) if executor is not None else 1
     tasks, owner = [], []
     for j, (problem, part, plants) in enumerate(jobs):
         plants = list(plants)
+        # ship the nominal problem alone: the members of every set would otherwise travel with each chunk
         nominal = problem.with_plant(problem.plant)
-        token = uuid.uuid4().hex  # one controller per job, rebuilt once per worker (_verify_chunk)
-        for i in range(0, len(plants), CHUNK):
-            tasks.append((nominal, part, plants[i:i + CHUNK], token))
+        size = CHUNK if workers <= 1 else max(1, min(CHUNK, math.ceil(len(plants) / (CHUNKS_PER_WORKER * workers))))
+        token = uuid.uuid4().hex  # one controller for every chunk of this job, rebuilt once per worker (_verify_chunk)
+        for i in range(0, len(plants), size):
+            tasks.append((nominal, part, plants[i:i + size], token))
             owner.append(j)
     mapper = executor.map if executor is not None else map
     out = [[] for _ in jobs]
