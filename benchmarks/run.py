@@ -3,15 +3,16 @@
     python benchmarks/run.py [REPS] [--quick]
 
 Sections: design quality against the independent reference search (PID, LQR) and the dense MPC
-grid; synthesis speed (in-process and whole-process medians of REPS runs, one run of the old NLP
-path, one `make compile` of the suite on a copy of the tree); simulator throughput with the
+grid; the robust designs against a longer, differently seeded engine search of the same design
+problem (``robust_reference.py``); synthesis speed (in-process and whole-process medians of REPS
+runs, one run of the old NLP path, one `make compile` of the suite on a copy of the tree); simulator throughput with the
 kernel of the pre-restructuring commit measured in the same session; MPC per-sample times;
 `synth robust` of the MPCs over 100 members (against the commit before the compiled loop, and where
 the time goes); settling against the physical limit. Every timing is a median of REPS runs (default 5) unless
 the table says otherwise; the JSON of every section goes to build/bench/results.json.
 ``--quick`` (for trying the script) runs the reference with 3 000 evaluations and one spec per
-family, and the public PID benchmark batch (``bench_batch.py``) on one plant per family instead
-of all of them.
+family, the robust reference with a tiny budget on one spec, and the public PID benchmark batch
+(``bench_batch.py``) on one plant per family instead of all of them.
 """
 from __future__ import annotations
 
@@ -201,6 +202,7 @@ def main(reps: int = 5, quick: bool = False) -> None:
     import bench_synthesis
     import mpc_reference
     import reference_search
+    import robust_reference
     t0 = time.time()
     results = {}
     # the benchmark batch's committed files are what its generator writes (numbers to their last printed digit)
@@ -210,9 +212,14 @@ def main(reps: int = 5, quick: bool = False) -> None:
         results["reference"] = reference_search.run(["ipmc3-position-pid", "ipmc3-position-lqr"], evaluations=3000,
                                                     seeds=3, json_out=False, verbose=False)
         results["mpc_reference"] = mpc_reference.run(["ipmc3-position-mpc"], points=16, finalists=3)
+        # a budget that only proves the path runs: its ratio says nothing about the engine
+        results["robust_reference"] = robust_reference.run(["ipmc3-force-robust"], population=8, generations=3,
+                                                           local_evaluations=20, local_starts=1, seeds=(1,),
+                                                           verbose=False)
     else:
         results["reference"] = reference_search.run(json_out=False, verbose=False)
         results["mpc_reference"] = mpc_reference.run()
+        results["robust_reference"] = robust_reference.run(verbose=False)
     results["synthesis"] = bench_synthesis.run(reps)
     results["simulator"] = bench_simulator.run(reps)
     results["kernel_ab"] = bench_simulator.kernel_against(KERNEL_BASELINE, max(reps, 5))
@@ -226,6 +233,7 @@ def main(reps: int = 5, quick: bool = False) -> None:
              f"{platform.python_version()}; " + ", ".join(f"{k} {v}" for k, v in _versions().items()) + ".",
              f"Each timing is the median of {reps} runs unless stated; baselines ran in the same session.", ""]
     lines += quality_section(results["reference"], results["mpc_reference"])
+    lines += robust_reference.section(results["robust_reference"])
     lines += speed_section(results["synthesis"], reps)
     lines += simulator_section(results["simulator"], results["kernel_ab"])
     lines += mpc_step_section(results["mpc_steps"])
