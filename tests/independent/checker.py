@@ -27,6 +27,14 @@ Conventions
   ``u - u_cmd`` cancelling its output (PID: eigenvalues ``1 - Ts Ka Kc Ki`` and the filter pole; LQR:
   the integrator entry of aw is -Ka, so ``1 - Ka Ki`` is one); MPC the observer error matrix
   ``A_obs (I - M C_obs)``.  Sound: Schur and no negative real eigenvalue (:func:`_check_saturated_mode`).
+* Observer noise (``controller.observer_noise`` of LQR and MPC certificates, where present; older locks lack
+  it; :func:`_check_observer_noise`): the observer poles' |ln p| / (2 pi Ts) (Hz, a sorted multiset), the fastest
+  (``bandwidth_hz``) and 1/(2 pi of it) (``fastest_time_constant_s``), |y_hat / y_m| with the voltage held at
+  z = 1 and z = -1 (``estimate_gain_dc``, ``estimate_gain_nyquist``) and |C_fb(-1)| of num/den
+  (``feedback_gain_nyquist_V_per_unit``), each to OBSERVER_NOISE_RTOL.  LQR: the observer is the x_hat block of
+  the clamped controller ``A_c - aw C_c`` (``A - L C``), and y_hat / y_m = 1 - a(z) / det(zI - A + L C), a the
+  plant file's denominator (determinant lemma: no basis needed); MPC: the current-form filter on [x; d] with
+  ``A_a = [A 0; 0 1]``, ``C_a = [C 1]`` built from the law's prediction model and the law's gain M.
 
 Requirements and metrics (README definitions, re-derived here)
 -------------------------------------------------------------
@@ -180,6 +188,20 @@ PLANT_RTOL = 1e-9
 CONSISTENCY_RTOL = 1e-9
 # "integrator rounding" allowance of the consistency check: both poles nearest z = 1 within this of 1
 INTEGRATOR_POLE_TOL = 1e-12
+# controller.observer_noise (LQR, MPC; :func:`_check_observer_noise`): every number re-derived from the observer's
+# matrices, the plant file and num/den, relative to OBSERVER_NOISE_RTOL.  Both sides take eigenvalues of (the same)
+# small matrices and evaluate a resolvent or a polynomial at z = +-1, so a faithful certificate agrees to ~1e-11
+# (the committed locks: <= 4e-11, the LQR's estimate gains, which the checker takes from the plant file's den
+# instead of synth's realisation); a 1 % change of an observer gain moves the figures by ~1e-2.  The absolute
+# OBSERVER_NOISE_ATOL (in each number's unit: Hz, s, 1, V per output unit) covers a value that is zero up to
+# rounding (a pole at z = 1 is 0 Hz, a zero of C_fb at z = -1).
+OBSERVER_NOISE_RTOL = 1e-9
+OBSERVER_NOISE_ATOL = 1e-12
+# An observer pole with |p| below this is deadbeat (a computation-delay state the filter does not move, say): its
+# |ln p| / (2 pi Ts), beyond 1.1/Ts Hz (well past Nyquist, 1/(2 Ts)), is set by rounding (an exact 0 comes out of
+# an eigensolver as ~1e-17, a k-fold one as ~eps^(1/k)), so a certificate's value for it is accepted when at least
+# that fast.
+OBSERVER_DEADBEAT_POLE = 1e-3
 
 NONFINITE = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf, "nan": math.nan}
 
@@ -2134,6 +2156,8 @@ def _run(cert_path: Path, root: Path, plant_dir, spec_path, trajectory_dir, synt
     if is_mpc:
         # the rho record is of the spec's scenarios (the design's runs), not of its amplitude checks
         law = _mpc_setup(cx, c, spec, nominal, ctrl, Ts, amplitude.spec_entries(ver.get("scenarios") or []))
+    if c.get("type") in ("lqr", "mpc"):
+        _check_observer_noise(cx, c, ctrl, nominal, Ts, law)
     traj = None
     member_pass = {}
     all_ok = True
@@ -2609,6 +2633,140 @@ def _check_saturated_mode(cx: _Ctx, c: dict, ctrl: Controller, Ts: float) -> Non
         if dmin > 1e-9 * max(1.0, abs(relax)):
             cx.fail(where, "1 - Ka Ki (clamped integrator, anti-windup entry -Ka) vs nearest eigenvalue of "
                            "A_c - aw C_c", relax, complex(ev[np.argmin(np.abs(ev - relax))]), "tol 1e-9")
+
+
+OBSERVER_NOISE_KEYS = ("observer_poles_hz", "bandwidth_hz", "fastest_time_constant_s", "estimate_gain_dc",
+                       "estimate_gain_nyquist", "feedback_gain_nyquist_V_per_unit")
+
+
+def _observer_estimate(c: dict, ctrl: Controller, nominal: PlantModel, law: "MPCLaw | None"):
+    """The observer of an LQR or MPC certificate: (error matrix, y_m -> y_hat at a point z) with the voltage held.
+
+    Returns ``(Ao, est)`` or a text saying why the observer cannot be identified.
+
+    * LQR, prediction form ``x_hat' = (A - L C) x_hat + B u + L y_m``, ``y_hat = C x_hat``: with the voltage
+      clamped the controller runs ``A_c - aw C_c`` (:func:`_check_saturated_mode`); in it the first n states
+      (``x_hat``, ``state_order``) form a block of their own, ``A - L C`` (the integrator's entries of ``A_c`` and
+      of ``aw C_c`` cancel, so the upper right block must vanish).  By the determinant lemma
+      ``det(zI - A + L C) = det(zI - A) (1 + C (zI - A)^-1 L)``, hence
+      ``C (zI - A + L C)^-1 L = 1 - a(z) / det(zI - A + L C)``: a = det(zI - A) is the plant's denominator (the
+      checker's plant from its file, computation delay included), whatever basis the design used.
+    * MPC, current form on [x; d] (``law.observer``): ``xf = F xa + M y_m`` with ``F = I - M C_a``,
+      ``xa' = A_a xf (+ B_a u)``, ``y_hat = C_a xf``, so y_m -> y_hat is ``C_a F (zI - A_a F)^-1 A_a M + C_a M``;
+      ``A_a = [A 0; 0 1]`` and ``C_a = [C 1]`` are built here from the law's prediction model (checked against the
+      plant by :func:`_mpc_setup`), M is the law's gain.
+    """
+    if c.get("type") == "mpc":
+        n = law.n
+        Aa = np.zeros((n + 1, n + 1))
+        Aa[:n, :n] = law.A
+        Aa[n, n] = 1.0
+        Ca = np.concatenate([law.C, [1.0]])
+        F = np.eye(n + 1) - np.outer(law.M, Ca)
+        Ao, b, cf, d = Aa @ F, Aa @ law.M, Ca @ F, float(Ca @ law.M)
+
+        def est(z: float) -> complex:
+            try:
+                return complex(cf @ np.linalg.solve(z * np.eye(n + 1) - Ao, b.astype(complex)) + d)
+            except np.linalg.LinAlgError:  # an observer pole at z
+                return complex(math.inf)
+        return Ao, est
+    n = ctrl.m - 2
+    order = c.get("state_order")
+    if not ctrl.two_input or n < 1 or (order is not None and not str(order).startswith("x_hat (n)")):
+        return f"state_order {order!r} with {ctrl.m} states: no x_hat (n), z(k-1), r(k-1) to take the observer from"
+    a = _trim(nominal.den)
+    if a.size - 1 != n:
+        return (f"the plant's order {a.size - 1} (its file, computation delay included) is not the {n} observer "
+                f"states of state_order")
+    S = ctrl.A - np.outer(ctrl.Baw, ctrl.C)
+    off = float(np.max(np.abs(S[:n, n:])))
+    if off > 1e-12 * max(1.0, float(np.max(np.abs(S)))):
+        return (f"the x_hat block of A_c - aw C_c is not a block of its own (max |upper right| {off:.3g}): no "
+                f"observer A - L C to take")
+    Ao = S[:n, :n]
+    a = a / a[0]
+
+    def est(z: float) -> complex:
+        ao = float(np.linalg.det(z * np.eye(n) - Ao))
+        return complex(1.0 - float(np.polyval(a, z)) / ao) if ao != 0.0 else complex(math.inf)
+    return Ao, est
+
+
+def _check_observer_noise(cx: _Ctx, c: dict, ctrl: Controller, nominal: PlantModel, Ts: float,
+                          law: "MPCLaw | None") -> None:
+    """``controller.observer_noise`` of an LQR or MPC certificate, re-derived (certificates without it: nothing).
+
+    * ``observer_poles_hz``: |ln p| / (2 pi Ts) of every eigenvalue p of the observer's error matrix
+      (:func:`_observer_estimate`), Hz, compared as sorted multisets (a deadbeat pole, |p| <
+      OBSERVER_DEADBEAT_POLE, accepts any value at least as fast as that bound); ``bandwidth_hz`` the fastest,
+      ``fastest_time_constant_s`` = 1 / (2 pi bandwidth_hz);
+    * ``estimate_gain_dc``, ``estimate_gain_nyquist``: |y_hat / y_m| at z = 1 and z = -1, voltage held;
+    * ``feedback_gain_nyquist_V_per_unit``: |C_fb(-1)| of the certificate's num/den, the feedback path the
+      checker's loop is judged with (tied to the realisation, and for an MPC to the checker's rebuild of the law,
+      by :func:`_check_consistency`).  Not the realisation's value: num/den is a minimal realisation of it
+      (python-control's minreal, cancellation tolerance 1e-9), and at Nyquist the two differ by up to ~3e-9
+      relative (ipmc3-force-lqr), beyond OBSERVER_NOISE_RTOL.
+
+    Each to OBSERVER_NOISE_RTOL (OBSERVER_NOISE_ATOL absolute).  A missing or unknown key is a problem.
+    """
+    rec = c.get("observer_noise")
+    if rec is None:
+        return  # written before the section (synth.lock: the same law either way)
+    kind = c.get("type")
+    where = f"controller {kind} observer_noise"
+    if not isinstance(rec, dict):
+        cx.problem(where, f"observer_noise is a {type(rec).__name__}, not a table")
+        return
+    missing = [k for k in OBSERVER_NOISE_KEYS if k not in rec]
+    if missing:
+        cx.problem(where, f"observer_noise lacks {missing}")
+    extra = sorted(set(rec) - set(OBSERVER_NOISE_KEYS))
+    if extra:
+        cx.problem(where, f"observer_noise has keys the checker does not know (cannot verify them): {extra}")
+    if kind == "mpc" and law is None:
+        return  # _mpc_setup said why the law cannot be rebuilt
+    got = _observer_estimate(c, ctrl, nominal, law)
+    if isinstance(got, str):
+        cx.problem(where, got)
+        return
+    Ao, est = got
+    w = 2 * math.pi * Ts
+    ev = np.linalg.eigvals(Ao)
+    mine = sorted((abs(cmath.log(complex(p))) / w if p != 0 else math.inf, bool(abs(p) < OBSERVER_DEADBEAT_POLE))
+                  for p in ev)
+    hz = [h for h, _ in mine]
+    tol = dict(rtol=OBSERVER_NOISE_RTOL, atol=OBSERVER_NOISE_ATOL)
+    if "observer_poles_hz" in rec:
+        try:
+            theirs = sorted(number(v) for v in rec["observer_poles_hz"])
+        except (TypeError, ValueError):
+            cx.fail(where, "observer_noise.observer_poles_hz", hz, rec["observer_poles_hz"], "not a list of numbers")
+            theirs = None
+        if theirs is not None and len(theirs) != len(hz):
+            cx.fail(where, "observer_noise.observer_poles_hz: number of observer poles", len(hz), len(theirs))
+        elif theirs is not None:
+            hz_db = -math.log(OBSERVER_DEADBEAT_POLE) / w
+            hz = [t if db and t >= hz_db else h for (h, db), t in zip(mine, theirs)]
+            if any(db for _, db in mine):
+                cx.report.notes.append(f"{where}: {sum(db for _, db in mine)} deadbeat observer pole(s) (|p| < "
+                                       f"{OBSERVER_DEADBEAT_POLE:g}): their frequency, rounding, accepted at >= "
+                                       f"{hz_db:.4g} Hz")
+            bad = []
+            for i, (h, t) in enumerate(zip(hz, theirs)):
+                _record("observer_noise.observer_poles_hz", h, t, cx.name, where)
+                if not (h == t or math.isclose(h, t, rel_tol=tol["rtol"], abs_tol=tol["atol"])):
+                    bad.append(i)
+            if bad:
+                cx.fail(where, "observer_noise.observer_poles_hz (sorted)", hz, theirs,
+                        f"poles {bad} differ; tol rel {OBSERVER_NOISE_RTOL:g} abs {OBSERVER_NOISE_ATOL:g}")
+    bw = max(hz) if hz else 0.0
+    mine_rec = {"bandwidth_hz": bw, "fastest_time_constant_s": 1.0 / (2 * math.pi * bw) if bw > 0 else math.inf,
+                "estimate_gain_dc": abs(est(1.0)), "estimate_gain_nyquist": abs(est(-1.0)),
+                "feedback_gain_nyquist_V_per_unit": float(abs(polyresp(c["num"], c["den"], np.array([-1.0]))[0]))}
+    for k, v in mine_rec.items():
+        if k in rec:
+            cx.close(where, f"observer_noise.{k}", v, rec[k], stat=f"observer_noise.{k}", **tol)
 
 
 # ---------------------------------------------------------------------------------- scenarios
