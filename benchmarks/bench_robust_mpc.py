@@ -141,9 +141,9 @@ def breakdown(spec: str, n: int = 100) -> dict:
     return out
 
 
-def _baseline_tree(tmp: Path) -> Path:
-    """The tree of :data:`BASELINE` (code, specs, locks, plants) unpacked under ``tmp``."""
-    data = subprocess.run(["git", "archive", BASELINE], cwd=ROOT, check=True, capture_output=True).stdout
+def baseline_tree(tmp: Path, commit: str = BASELINE) -> Path:
+    """The tree of ``commit`` (code, specs, locks, plants) unpacked under ``tmp``."""
+    data = subprocess.run(["git", "archive", commit], cwd=ROOT, check=True, capture_output=True).stdout
     with tarfile.open(fileobj=BytesIO(data)) as tf:
         tf.extractall(tmp / "base", filter="data")
     return tmp / "base"
@@ -155,7 +155,7 @@ def run(reps: int = 3, baseline: bool = True) -> dict:
     os.chdir(ROOT)
     out = {"args": " ".join(ARGS[:-1]), "load_before": os.getloadavg()[0], "cores": os.cpu_count(), "specs": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        base = _baseline_tree(Path(tmp)) if baseline else None
+        base = baseline_tree(Path(tmp)) if baseline else None
         for spec in SPECS:
             row = {}
             _robust(ROOT, spec, ("--samples", "1"))  # warm-up: the JIT caches of this tree

@@ -21,7 +21,8 @@ Per spec (default: the six ``ipmc{1,2,3}-{position,force}-robust``):
 * the committed controller re-verified on it (:func:`synth.verify.verifier.verify`), so that both
   worst settling times come from the same code (the lock's recorded value is reported beside it);
 * per seed, ``get_family(family).synthesize(problem, Tightening(), cache={})`` with the controller's
-  ``engine`` options replaced by the budget, the design chosen among its alternatives by exact
+  ``engine`` options replaced by the budget (and ``loop_first`` off: the global phase ranks every
+  candidate by its exact merit, where the engine's robust designs rank the loop-infeasible ones last), the design chosen among its alternatives by exact
   verification (:func:`synth.synthesis._choose`, as ``design_and_verify`` does), its worst settling
   time and whether it passes every requirement of the design problem.
 
@@ -123,7 +124,8 @@ def _with_budget(problem, seed: int, budget: dict):
            if budget.get(k) is not None}
     # the models are frozen: model_copy is how a changed one is made; the values are the ones EngineOptions
     # validates, so check them through it too (model_copy does not validate)
-    opts = type(cfg.engine).model_validate({**cfg.engine.model_dump(), **upd, "seed": int(seed)})
+    # the global phase on exact merits (loop_first off): a search that differs from the engine's not only in budget
+    opts = type(cfg.engine).model_validate({**cfg.engine.model_dump(), **upd, "seed": int(seed), "loop_first": False})
     return replace(problem, controller=cfg.model_copy(update={"engine": opts}))
 
 

@@ -1,6 +1,6 @@
 """`make bench`: run every benchmark and rewrite benchmarks/RESULTS.md.
 
-    python benchmarks/run.py [REPS] [--quick]
+    python benchmarks/run.py [REPS] [--quick] [--only robust_compile,robust_reference]
 
 Sections: design quality against the independent reference search (PID, LQR) and the dense MPC
 grid; the robust designs against a longer, differently seeded engine search of the same design
@@ -10,6 +10,9 @@ kernel of the pre-restructuring commit measured in the same session; MPC per-sam
 `synth robust` of the MPCs over 100 members (against the commit before the compiled loop, and where
 the time goes); settling against the physical limit. Every timing is a median of REPS runs (default 5) unless
 the table says otherwise; the JSON of every section goes to build/bench/results.json.
+``--only NAMES`` runs the named sections alone (:data:`ALONE`) and puts each in RESULTS.md in place of
+its last measurement, marked with the command and the date; the other sections stay as the last full
+run wrote them.
 ``--quick`` (for trying the script) runs the reference with 3 000 evaluations and one spec per
 family, the robust reference with a tiny budget on one spec, and the public PID benchmark batch
 (``bench_batch.py``) on one plant per family instead of all of them.
@@ -238,6 +241,9 @@ def main(reps: int = 5, quick: bool = False) -> None:
     lines += simulator_section(results["simulator"], results["kernel_ab"])
     lines += mpc_step_section(results["mpc_steps"])
     lines += bench_robust_mpc.section(results["robust_mpc"])
+    import bench_robust_compile
+    results["robust_compile"] = bench_robust_compile.run(min(reps, 3))
+    lines += bench_robust_compile.section(results["robust_compile"])
     import bench_export
     lines += ["## C export: step times (C vs Python, us per sample)", "", bench_export.run(), ""]
     lines += limits_section()
@@ -253,6 +259,58 @@ def main(reps: int = 5, quick: bool = False) -> None:
     print("\n".join(lines))
 
 
+def _alone_sections() -> dict:
+    import bench_robust_compile
+    import robust_reference
+    return {"robust_compile": (lambda reps: bench_robust_compile.run(min(reps, 3)), bench_robust_compile.section),
+            "robust_reference": (lambda reps: robust_reference.run(verbose=False), robust_reference.section)}
+
+
+ALONE = ("robust_compile", "robust_reference")  # the sections ``--only`` can run
+
+
+def _splice(text: str, section: list) -> str:
+    """``text`` (RESULTS.md) with the section headed ``section[0]`` replaced by ``section`` (or added before the
+    closing line when it has none yet)."""
+    lines = text.rstrip("\n").split("\n")
+    head = section[0]
+    if head in lines:
+        i = lines.index(head)
+        j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ") or
+                  lines[k].startswith("Benchmark run took")), len(lines))
+    else:
+        i = j = next((k for k, line in enumerate(lines) if line.startswith("Benchmark run took")), len(lines))
+    return "\n".join(lines[:i] + section + lines[j:]) + "\n"
+
+
+def only(names, reps: int = 5) -> None:
+    """Run the sections ``names`` (of :data:`ALONE`) and put them into benchmarks/RESULTS.md in place of their last
+    measurement; their JSON goes to build/bench/results-<name>.json."""
+    fns = _alone_sections()
+    out = ROOT / "build" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    path = ROOT / "benchmarks" / "RESULTS.md"
+    for name in names:
+        if name not in fns:
+            raise SystemExit(f"--only: no section named {name!r} (one of {', '.join(ALONE)})")
+        run_fn, section_fn = fns[name]
+        res = run_fn(reps)
+        (out / f"results-{name}.json").write_text(json.dumps(res, indent=1, default=str))
+        sec = section_fn(res)
+        sec[1:1] = ["", f"Measured alone by `python benchmarks/run.py --only {name}` on "
+                        f"{time.strftime('%Y-%m-%d', time.gmtime())}, {platform.machine()}, {os.cpu_count()} cores "
+                        "(the other sections: the last full `make bench`)."]
+        path.write_text(_splice(path.read_text(), sec))
+        print("\n".join(sec))
+
+
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    main(int(args[0]) if args else 5, quick="--quick" in sys.argv)
+    sel = next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--only=")), None)
+    if "--only" in sys.argv:
+        sel = sys.argv[sys.argv.index("--only") + 1]
+        args = [a for a in args if a != sel]
+    if sel:
+        only(sel.split(","), int(args[0]) if args else 5)
+    else:
+        main(int(args[0]) if args else 5, quick="--quick" in sys.argv)

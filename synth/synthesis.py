@@ -66,7 +66,8 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
     """Synthesize with the spec's family, verify exactly, and refine a bounded number of times.
 
     With a ``design_pool`` on an uncertainty set, each design is screened on the pool's members, and
-    the ones it fails join the design members for another solve (at most :data:`POOL_ROUNDS`).
+    the ones it fails join the design members for another solve (at most :data:`POOL_ROUNDS`), warm
+    started from the last design.
 
     Returns
     -------
@@ -92,7 +93,9 @@ def design_and_verify(problem: DesignProblem, log=lambda s: None):
         log(f"  design pool, round {k + 1}: {len(joining)} member(s) the design fails join synthesis: "
             + ", ".join(m.name for m in joining))
         problem = replace(problem, design_members=tuple(problem.design_members) + tuple(joining))
-        d2 = fam.synthesize(problem, t, cache={})
+        # a few plants more: the best designs sit near the last one, so the search starts there (an engine runs its
+        # global phase again only when the last design and its runners-up lead to nothing feasible)
+        d2 = fam.synthesize(problem, t, warm=design, cache={})
         d2, v2 = _choose(problem, d2)
         history.append(_round_entry(f"pool {k + 1} (+{len(joining)} members)", t, d2, v2))
         design, ver = d2, v2  # the problem grew: the new design is the one that holds on it

@@ -25,8 +25,8 @@ def _design_problem(stem):
     return rr.design_problem(stem)
 
 
-# a PID whose pool rounds added members (without them the problem would be the spec's alone), an LQR, a force
-# loop: the three ways the six robust specs differ; each costs a spec load (about 0.1 s)
+# a position PID, an LQR, a force loop: the ways the six robust specs differ (none of their committed designs needed
+# a pool round; the rebuild with joined members is tests/test_synthesis.py's); each costs a spec load (about 0.1 s)
 @pytest.mark.parametrize("stem", ["ipmc2-position-robust", "ipmc1-position-robust", "ipmc3-force-robust"])
 def test_design_problem_is_the_locks(stem):
     problem, cert = _design_problem(stem)
@@ -37,7 +37,6 @@ def test_design_problem_is_the_locks(stem):
     assert len(problem.members) == cert["solver"]["members"]  # what the engine searched on, by its own count
     joined = [n for u in cert["verification"]["uncertainty"] for n in u["design_pool"]["joined_synthesis"]]
     assert [m.name for m in problem.design_members[len(problem.design_members) - len(joined):]] == joined
-    assert bool(joined) == (stem == "ipmc2-position-robust")
 
 
 def test_budget_changes_the_engine_only():
@@ -47,5 +46,6 @@ def test_budget_changes_the_engine_only():
     e0, e = problem.controller.engine, p2.controller.engine
     assert (e.seed, e.population, e.generations, e.local_evaluations, e.local_starts) == (7, 96, 120, 1600, 6)
     assert e.restarts == e0.restarts and e.strategy == e0.strategy and e.screen_s == e0.screen_s
+    assert e.loop_first is False  # exact merits in the global phase: a search other than the engine's
     assert p2.controller.model_dump(exclude={"engine"}) == problem.controller.model_dump(exclude={"engine"})
     assert p2.members == problem.members and p2.excused == problem.excused

@@ -34,7 +34,7 @@ from ..jsonio import to_plain
 from .margins import frequency_grid
 
 __all__ = ["UnmodelledDynamics", "LoopPeaks", "loop_peaks", "golden_max", "disk_margin_from_alpha", "REFINED_PEAKS", "PEAK_NAMES",
-           "closed_loop_magnitude", "batch_peaks"]
+           "closed_loop_magnitude", "PeakBlock", "stacked_peaks"]
 
 REFINED_PEAKS = 4  # local maxima of the grid refined per quantity (those within 1 % of the largest): a second
 #                    resonance may overtake the first
@@ -345,48 +345,139 @@ def golden_max(fun, a, b, best, iters: int = 30):
     return np.maximum(best, np.maximum(s1, s2))
 
 
-def batch_peaks(Cg, Gg, f, at, names, weight=None, iters: int = 30) -> dict:
-    """The requirement values of ``names`` (PEAK_NAMES) for every row of a batch, on a grid refined by golden section.
+@dataclass(frozen=True)
+class PeakBlock:
+    """One closed-loop peak of one plant for every controller of a batch, before its golden-section refinement.
 
-    Parameters
+    Attributes
     ----------
+    name : str
+        ``peak_sensitivity`` (max |1/(1+L)|) or one of PEAK_NAMES.
     Cg : ndarray (B, F)
-        C(z) of every controller on the grid.
+        C(z) of every controller on the plant's grid.
     Gg : ndarray (F,)
         G(z) on the grid.
     f : ndarray (F,)
         The grid, Hz.
+    num, den : ndarray
+        The plant's transfer function, descending powers of z.
+    unmodelled : UnmodelledDynamics, optional
+        The weight of ``unmodelled_dynamics``, with ``band_top_hz`` (Hz) the top of the plant's identified band.
+    """
+
+    name: str
+    Cg: np.ndarray
+    Gg: np.ndarray
+    f: np.ndarray
+    num: np.ndarray
+    den: np.ndarray
+    unmodelled: UnmodelledDynamics | None = None
+    band_top_hz: float | None = None
+
+
+def _sensitivity(L) -> np.ndarray:
+    """|1/(1+L)|; the largest float where it is inf, inf where it is NaN (as the engine reads a peak)."""
+    with np.errstate(all="ignore"):
+        v = np.abs(1.0 / (1.0 + L))
+    v[v == np.inf] = _FLOAT_MAX
+    v[np.isnan(v)] = np.inf
+    return v
+
+
+def _block_grid(blk: PeakBlock) -> np.ndarray:
+    if blk.name == "peak_sensitivity":
+        with np.errstate(all="ignore"):
+            S = np.abs(1.0 / (1.0 + blk.Cg * blk.Gg[None, :]))
+        return np.where(np.isfinite(S), S, np.inf)
+    W = blk.unmodelled.magnitude(blk.f, blk.band_top_hz)[None, :] if blk.name == "unmodelled_dynamics" else None
+    return closed_loop_magnitude(blk.name, blk.Cg, blk.Gg[None, :], W)
+
+
+def _row_horner(P, x):
+    """Row i of ``P`` (coefficients, descending powers; leading zeros pad a lower degree, exactly) at ``x[i]``."""
+    y = np.full_like(x, P[:, 0])
+    for j in range(1, P.shape[1]):
+        y = y * x + P[:, j]
+    return y
+
+
+def _padded(polys, rows_each: int) -> np.ndarray:
+    """The coefficient rows of ``polys`` (one per block) padded to one degree, each repeated ``rows_each`` times."""
+    d = max(len(p) for p in polys)
+    P = np.zeros((len(polys), d))
+    for i, p in enumerate(polys):
+        P[i, d - len(p):] = p
+    return np.repeat(P, rows_each, axis=0)
+
+
+def stacked_peaks(blocks, at, Ts: float, iters: int = 30) -> list:
+    """The peaks of several :class:`PeakBlock` (plants, requirements) of one batch, refined in one golden-section search.
+
+    Each block is searched between the grid neighbours of each row's largest sample, ``iters`` golden-section
+    steps. :func:`golden_max` works row by row, and every step evaluates C, G and the peaked quantity element
+    by element (the plants' polynomials by Horner's rule, row by row; each quantity once for all its blocks),
+    so stacking gives the numbers each block gives alone, with a handful of array operations per step instead
+    of a handful per block (the engine's merit refines two peaks on each of up to a dozen plants).
+
+    Parameters
+    ----------
+    blocks : sequence of PeakBlock
+        All with the same batch of B controllers.
     at : callable
-        ``at(rows, fq) -> (C, G)`` at frequencies ``fq[i]`` (Hz) for controller ``rows[i]``.
-    names : iterable of str
-    weight : callable, optional
-        ``weight(fq) -> |W|`` (dimensionless), for ``unmodelled_dynamics``.
+        ``at(rows, z) -> C`` at the points ``z[i]`` of the unit circle for controller ``rows[i]``.
+    Ts : float
+        Sample time, s.
     iters : int
-        Golden-section steps between the grid neighbours of each row's largest sample (as the engine's Ms).
+        Golden-section steps.
 
     Returns
     -------
-    dict
-        name -> ndarray (B,): Mt, the disk margin's phase 2 atan(alpha/2) in deg, the noise gain
-        (V per output unit), max |W T|.
+    list of ndarray (B,)
+        Per block: max |1/(1+L)|, Mt, the disk margin's phase in deg, the noise gain (V per output unit), max |W T|.
     """
-    B = Cg.shape[0]
-    rows = np.arange(B)
-    out = {}
-    for name in names:
-        Wg = weight(f)[None, :] if name == "unmodelled_dynamics" else None
-        V = closed_loop_magnitude(name, Cg, Gg[None, :], Wg)
+    if not blocks:
+        return []
+    B = blocks[0].Cg.shape[0]
+    rows_b = np.arange(B)
+    a_l, b_l, best_l = [], [], []
+    for blk in blocks:
+        V = _block_grid(blk)
         k = np.argmax(V, axis=1)
-        a = f[np.maximum(k - 1, 0)]
-        b = f[np.minimum(k + 1, f.size - 1)]
-        best = V[rows, k]
+        a_l.append(blk.f[np.maximum(k - 1, 0)])
+        b_l.append(blk.f[np.minimum(k + 1, blk.f.size - 1)])
+        best_l.append(V[rows_b, k])
+    rows = np.tile(rows_b, len(blocks))
+    NUM, DEN = _padded([b.num for b in blocks], B), _padded([b.den for b in blocks], B)
+    # the rows of each quantity, and of each weight (the same weight and band: one evaluation)
+    by_name = {}
+    for j, blk in enumerate(blocks):
+        by_name.setdefault(blk.name, []).append(j)
+    groups = [(name, np.concatenate([np.arange(j * B, (j + 1) * B) for j in js])) for name, js in by_name.items()]
+    weights = {}
+    for j, blk in enumerate(blocks):
+        if blk.name == "unmodelled_dynamics":
+            weights.setdefault((id(blk.unmodelled), blk.band_top_hz), (blk.unmodelled, []))[1].append(j)
+    weight_rows = [(w, band, np.concatenate([np.arange(j * B, (j + 1) * B) for j in js]))
+                   for (_, band), (w, js) in weights.items()]
 
-        def val(x, name=name):
-            C, G = at(rows, x)
-            return closed_loop_magnitude(name, C, G, weight(x) if name == "unmodelled_dynamics" else None)
-        peak = golden_max(val, a, b, best, iters)
-        if name == "disk_margin":
+    def fun(x):
+        z = np.exp(2j * np.pi * x * Ts)
+        C = at(rows, z)
+        G = _row_horner(NUM, z) / _row_horner(DEN, z)
+        W = np.ones_like(x)
+        for w, band, r in weight_rows:
+            W[r] = w.magnitude(x[r], band)
+        out = np.empty(x.shape, float)
+        for name, r in groups:
+            out[r] = (_sensitivity(C[r] * G[r]) if name == "peak_sensitivity" else
+                      closed_loop_magnitude(name, C[r], G[r], W[r] if name == "unmodelled_dynamics" else None))
+        return out
+    peak = golden_max(fun, np.concatenate(a_l), np.concatenate(b_l), np.concatenate(best_l), iters)
+    res = []
+    for j, blk in enumerate(blocks):
+        v = peak[j * B:(j + 1) * B]
+        if blk.name == "disk_margin":
             with np.errstate(all="ignore"):
-                peak = np.degrees(2.0 * np.arctan(0.5 / peak))  # alpha / 2 = 1 / (2 max |(S - T)/2|)
-        out[name] = peak
-    return out
+                v = np.degrees(2.0 * np.arctan(0.5 / v))  # alpha / 2 = 1 / (2 max |(S - T)/2|)
+        res.append(v)
+    return res

@@ -19,7 +19,7 @@ from ..quantities import Seconds
 from ..sim.closedloop import DiscreteSS
 from ..strict import StrictModel
 
-__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report", "Bound",
+__all__ = ["Design", "Tightening", "EngineOptions", "SAT_FACTOR_MAX", "run_engine", "engine_report", "warm_points", "Bound",
            "SearchBox", "BOUND_TOL", "MAX_BOX_EXTENSIONS", "bounds_hit", "default_bound", "user_bound", "INVARIANT",
            "noise_figures"]
 
@@ -150,6 +150,13 @@ class Design:
     choose: str = "first"
 
 
+# With this many plants in synthesis the engine's global phase ranks the candidates that miss a loop requirement behind
+# the others without simulating them (``EngineOptions.loop_first``). Measured on a fresh design of every committed spec:
+# the six -robust specs (5 plants) gave the same designs or better (ipmc2-position-robust 1.403 s against 1.449 s, no
+# design-pool round) in 40-60 % of the time, while ipmc1-position-pid (one plant) gave 1.624 s against 1.516 s.
+LOOP_FIRST_PLANTS = 4
+
+
 class EngineOptions(StrictModel):
     """Budgets of the synthesis engine (evaluation counts; see :mod:`synth.search.engine`)."""
 
@@ -162,10 +169,19 @@ class EngineOptions(StrictModel):
     strategy: Literal["best1bin", "rand1bin", "currenttobest1bin", "best2bin", "rand2bin", "randtobest1bin"] = "best1bin"
     screen_s: Seconds | None = Field(default=3.0, description="global phase: runs cut this long after their last "
                                      "step (the local phase and the result use the whole runs); null: whole runs")
+    loop_first: bool | None = Field(default=None, description="global phase: a candidate that misses a loop "
+                                    "requirement is not simulated and ranks behind those that meet them; null: so "
+                                    f"with {LOOP_FIRST_PLANTS} or more plants in synthesis (a robust design's)")
+
+
+def screens_loop_first(options: EngineOptions, plants: int) -> bool:
+    """Whether the engine's global phase leaves loop-infeasible candidates unsimulated (``options.loop_first``; unset:
+    with :data:`LOOP_FIRST_PLANTS` or more ``plants`` in synthesis)."""
+    return options.loop_first if options.loop_first is not None else plants >= LOOP_FIRST_PLANTS
 
 
 def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: EngineOptions, starts=(), parts=(),
-               kinds=None):
+               kinds=None, warm=None):
     """Search a family's box with the synthesis engine on the exact batch evaluator.
 
     A design that lands on a default bound (``kinds``; within :data:`BOUND_TOL` of the box's width)
@@ -188,6 +204,9 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
         point found in each of them.
     kinds : sequence of (Bound, Bound), optional
         What each coordinate's lower and upper bounds are (default: every bound invariant, never moved).
+    warm : ndarray (k, D), optional
+        The points of the last design-pool round (:func:`warm_points`): the engine's local phase starts from them
+        and its global phase runs only when they lead to no feasible design (:func:`synth.search.engine.engine_search`).
 
     Returns
     -------
@@ -198,14 +217,15 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
     exact = BatchEvaluator(problem)
     screen = BatchEvaluator(problem, screen_s=options.screen_s) if options.screen_s else None
 
-    def merit(X, ev=exact):
+    def merit(X, ev=exact, skip=False):
         batch, extra = batch_of(np.atleast_2d(X))
-        m = ev.evaluate(batch).merit
+        m = ev.evaluate(batch, skip_loop_infeasible=skip).merit
         return np.where(extra > 0, np.maximum(m, INFEASIBLE_BASE) + extra, m)
 
+    loop_first = screens_loop_first(options, len(problem.members))
     settings = EngineSettings(seed=options.seed, population=options.population, generations=options.generations,
                               local_evaluations=options.local_evaluations, local_starts=options.local_starts,
-                              strategy=options.strategy, restarts=options.restarts)
+                              strategy=options.strategy, restarts=options.restarts, loop_first=loop_first)
     lower, upper = np.array(lower, float), np.array(upper, float)
     kinds = list(kinds) if kinds is not None else [(INVARIANT, INVARIANT)] * len(names)
     box = SearchBox(list(names), lower, upper, kinds)
@@ -213,8 +233,9 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
     count = {}
     for rnd in range(MAX_BOX_EXTENSIONS + 1):
         space = SearchSpace(tuple(names), box.lower.copy(), box.upper.copy(), merit, starts,
-                            (lambda X: merit(X, screen)) if screen is not None else None, parts)
-        res = engine_search(space, settings, INFEASIBLE_BASE)
+                            (lambda X: merit(X, screen, loop_first)) if screen is not None else None, parts,
+                            lambda X: merit(X, exact, True))
+        res = engine_search(space, settings, INFEASIBLE_BASE, warm)
         if rnd == MAX_BOX_EXTENSIONS:
             break
         moved = False
@@ -237,6 +258,8 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
         # the next search starts from the design found (and the family's starts), in the wider box; sub-boxes
         # of structurally different controllers widen with it
         starts = [res.x.copy()] + starts
+        if warm is not None:
+            warm = np.vstack([res.x[None, :], warm])
         parts = [(np.where(np.asarray(lo_) == prev_lo, box.lower, lo_), np.where(np.asarray(hi_) == prev_hi, box.upper, hi_))
                  for lo_, hi_ in parts]
     return res, settings, box
@@ -258,13 +281,30 @@ def engine_report(res, settings, box: SearchBox, x, merit, problem, **extra) -> 
             "local_evaluations": res.local_evaluations, "generations": res.generations,
             "feasible_evaluations": res.feasible_evaluations, "members": len(problem.members),
             "settings": {"seed": settings.seed, "population": settings.population, "generations": settings.generations,
-                         "local_evaluations": settings.local_evaluations, "local_starts": settings.local_starts},
+                         "local_evaluations": settings.local_evaluations, "local_starts": settings.local_starts,
+                         **({"loop_first": True} if settings.loop_first else {})},
             "box": {"coordinates": list(names), "lower": np.asarray(lower).tolist(), "upper": np.asarray(upper).tolist(),
                     **box.report(x), **extra},
             "x": np.asarray(x).tolist(), "batch_merit": float(merit),
             "runners_up": [{"merit": m, "x": p.tolist()} for m, p in res.archive_best[1:4]],
             **({"screen_repeated": "no candidate was feasible on the cut runs: the global phase ran again on whole "
-                                   "runs"} if res.screen_repeated else {})}
+                                   "runs"} if res.screen_repeated else {}),
+            **({"warm_start": {"state": res.warm, "evaluations": res.warm_evaluations,
+                               "note": "a design pool's round: the local phase from the last round's design and "
+                                       "runners-up" + ("" if res.warm == "used" else
+                                                       "; it found nothing feasible, so the global phase ran")}}
+               if res.warm else {})}
+
+
+def warm_points(design, dimension: int):
+    """The points of an engine design's search to start a design pool's next round from: its own point and its
+    runners-up (``solver.x``, ``solver.runners_up``), shape (k, ``dimension``); None for a design of another
+    method or another box."""
+    if design is None or design.method != "engine":
+        return None
+    pts = [design.solver.get("x")] + [r.get("x") for r in design.solver.get("runners_up", [])]
+    pts = [np.asarray(p, float) for p in pts if p is not None and len(p) == dimension]
+    return np.vstack(pts) if pts else None
 
 
 def noise_figures(Ae, Be, Ce, De, Ts: float, num, den) -> dict:

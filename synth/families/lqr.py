@@ -46,7 +46,7 @@ from ..sim.closedloop import DiscreteSS
 from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, SAT_FACTOR_MAX, Design, EngineOptions, Tightening, default_bound, engine_report,
-                   noise_figures, run_engine, user_bound)
+                   noise_figures, run_engine, user_bound, warm_points)
 from .scales import balanced_realisation, plant_scales
 
 __all__ = ["LQRConfig", "LQRWeights", "lqr_design", "lqr_gains", "lqr_controller", "lqr_space", "lqr_batch",
@@ -437,7 +437,7 @@ def lqr_batch(problem: DesignProblem, cfg: "LQRConfig", X: np.ndarray):
     return ControllerBatch(Ac, Br, By, Cc, np.zeros(Bn), -Ki, aw), bad
 
 
-def synthesize_engine(problem: DesignProblem, cfg: "LQRConfig") -> Design:
+def synthesize_engine(problem: DesignProblem, cfg: "LQRConfig", warm: Design | None = None) -> Design:
     """``method: engine`` (the default): the weights, observer speed and anti-windup by the synthesis engine.
 
     Every candidate is scored on every requirement by :class:`synth.search.evaluate.BatchEvaluator`;
@@ -446,7 +446,7 @@ def synthesize_engine(problem: DesignProblem, cfg: "LQRConfig") -> Design:
     """
     names, lo, hi, kinds = lqr_space(problem, cfg)
     res, settings, box = run_engine(problem, names, lo, hi, lambda X: lqr_batch(problem, cfg, X), cfg.engine,
-                                    kinds=kinds)
+                                    kinds=kinds, warm=warm_points(warm, len(names)))
 
     def build(x, merit):
         q = 10 ** x[0]
@@ -466,12 +466,13 @@ def _fixed_or_range(v):
 
 def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *, warm: Design | None = None,
                cache: dict | None = None) -> Design:
-    """Choose the weights, observer speed and anti-windup of the LQR by the synthesis engine."""
+    """Choose the weights, observer speed and anti-windup of the LQR by the synthesis engine (``warm``: a design
+    pool's last design, whose point and runners-up the local phase starts from)."""
     cfg: LQRConfig = problem.controller
     _plant_matrices(problem, cfg)
     cache = {} if cache is None else cache
     if "lqr-engine" not in cache:
-        cache["lqr-engine"] = synthesize_engine(problem, cfg)
+        cache["lqr-engine"] = synthesize_engine(problem, cfg, warm)
     return cache["lqr-engine"]
 
 

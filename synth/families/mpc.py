@@ -67,7 +67,7 @@ from ..sim.sample import bumpless_state
 from ..search.evaluate import ControllerBatch
 from ..strict import StrictModel
 from .base import (INVARIANT, Design, EngineOptions, Tightening, default_bound, engine_report, noise_figures,
-                   run_engine, user_bound)
+                   run_engine, user_bound, warm_points)
 from .mpc_loop import run_loop
 from .scales import balanced_realisation, plant_scales
 
@@ -972,7 +972,7 @@ def mpc_space(problem: DesignProblem, cfg: "MPCConfig"):
     return names, lo, hi, kinds
 
 
-def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
+def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig", warm: Design | None = None) -> Design:
     """Weights and horizon screened by their unconstrained law, finalists with the QP in the loop.
 
     The engine searches the box with the batch evaluator scoring each candidate's unconstrained
@@ -1004,7 +1004,8 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
         arrays = [np.stack([p[c] for p in parts]) for c in range(7)]
         return ControllerBatch(*arrays), np.zeros(len(X))
 
-    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, kinds=kinds)
+    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, kinds=kinds,
+                                    warm=warm_points(warm, len(names)))
     designs, seen = [], []
     for m_, x_ in [(res.merit, res.x)] + list(res.archive_best[1:]):
         if len(designs) >= cfg.finalists:
@@ -1030,11 +1031,12 @@ def synthesize_engine(problem: DesignProblem, cfg: "MPCConfig") -> Design:
 
 def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *, warm: Design | None = None,
                cache: dict | None = None) -> Design:
-    """Search horizon and weights with the synthesis engine (finalists run with the QP in the loop)."""
+    """Search horizon and weights with the synthesis engine (finalists run with the QP in the loop; ``warm``: a
+    design pool's last design, whose point and runners-up the local phase starts from)."""
     cfg: MPCConfig = problem.controller
     _plant(problem)
     cache = {} if cache is None else cache
     if "mpc-engine" not in cache:
-        cache["mpc-engine"] = synthesize_engine(problem, cfg)
+        cache["mpc-engine"] = synthesize_engine(problem, cfg, warm)
     return cache["mpc-engine"]
 

@@ -47,7 +47,7 @@ from ..search.evaluate import INFEASIBLE_BASE, ControllerBatch
 from ..strict import StrictModel
 from .scales import dominant_time_constant as _dominant_time_constant, plant_scales as _scales
 from .base import (INVARIANT, SAT_FACTOR_MAX, Design, EngineOptions, Tightening, default_bound, engine_report,
-                   run_engine, user_bound)
+                   run_engine, user_bound, warm_points)
 
 __all__ = ["PIDConfig", "MeasurementFilter", "pid_tf", "pid_realization", "synthesize", "reference_design",
            "scale_to_phase_margin", "pid_batch", "pid_space", "synthesize_engine", "saturated_mode_factor",
@@ -520,7 +520,8 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
     tightening : Tightening
         Constraint margins from the verify-and-refine loop.
     warm : Design, optional
-        A previous design to start from (then the only start).
+        A previous design to start from (the NLP's only start; the engine's local phase starts from it and its
+        runners-up, the global phase only when they lead to nothing feasible).
     cache : dict, optional
         Keeps the built NLP between calls on the same problem (the refine loop passes one).
 
@@ -533,7 +534,7 @@ def synthesize(problem: DesignProblem, tightening: Tightening = Tightening(), *,
     cache = {} if cache is None else cache
     if cfg.method == "engine":
         if "pid-engine" not in cache:
-            cache["pid-engine"] = synthesize_engine(problem, cfg)
+            cache["pid-engine"] = synthesize_engine(problem, cfg, warm)
         return cache["pid-engine"]
     Ka_fixed = None if isinstance(cfg.anti_windup, TunedKa) else float(cfg.anti_windup)
     classical = cfg.method == "classical"
@@ -780,7 +781,7 @@ def filter_times(X) -> np.ndarray | None:
     return 10.0 ** X[:, 7] if X.shape[1] > 7 else None
 
 
-def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
+def synthesize_engine(problem: DesignProblem, cfg: PIDConfig, warm: Design | None = None) -> Design:
     """``method: engine`` (the default): global then local search of the PID box on the exact requirements.
 
     Every candidate is scored by :class:`synth.search.evaluate.BatchEvaluator` on every member
@@ -810,7 +811,8 @@ def synthesize_engine(problem: DesignProblem, cfg: PIDConfig) -> Design:
         a_hi, b_lo = hi.copy(), lo.copy()
         a_hi[2], b_lo[2] = 0.0, 0.0
         parts = [(lo, a_hi), (b_lo, hi)]
-    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, starts, parts, kinds)
+    res, settings, box = run_engine(problem, names, lo, hi, batch_of, cfg.engine, starts, parts, kinds,
+                                    warm_points(warm, len(names)))
     designs = []
     K0, tau = _scales(problem)
     for merit, x in [(res.merit, res.x)] + [(m, x) for m, x in res.archive_best[1:6] if m < INFEASIBLE_BASE]:

@@ -52,14 +52,38 @@ def _limits(cert, sc_name):
     return out
 
 
+def _panels(cert) -> list:
+    """The certificate's scenario runs by scenario, one panel each: (the first plant's run, the other plants' runs).
+
+    A spec with several plants (design members, a shared design) runs each scenario on each of them, named
+    ``scenario@plant``; their curves share the scenario's panel (the first plant's drawn with its bounds), so
+    the figure has a panel per scenario, not per run (a robust spec's 55 panels took half its compile).
+    """
+    groups: dict = {}
+    for sc in cert["verification"]["scenarios"]:
+        groups.setdefault(sc["name"].split("@")[0], []).append(sc)
+    return [(runs[0], runs[1:]) for runs in groups.values()]
+
+
+def _title(first, others) -> str:
+    if not others:
+        return f"{first['name']}  ({'PASS' if first['passed'] else 'FAIL'})"
+    runs = (first,) + tuple(others)
+    n_pass = sum(bool(sc["passed"]) for sc in runs)
+    return f"{first['name'].split('@')[0]}  ({'PASS' if n_pass == len(runs) else 'FAIL'} on {n_pass}/{len(runs)} plants)"
+
+
 def _step_plot(cert, out: Path, unit: str, band_pct: float, data=None):
-    scs = cert["verification"]["scenarios"]
-    fig, axes = plt.subplots(len(scs), 1, figsize=(8, 2.6 * len(scs)), squeeze=False)
-    for ax, sc in zip(axes[:, 0], scs):
+    panels = _panels(cert)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), squeeze=False)
+    for ax, (sc, others) in zip(axes[:, 0], panels):
+        for o in others:
+            d = _data(out, o, data)
+            ax.plot(d[:, 0], d[:, 2], color="0.65", lw=0.7, label="output, the other plants")
         d = _data(out, sc, data)
         t, r, y = d[:, 0], d[:, 1], d[:, 2]
         ax.plot(t, r, "k--", lw=1, label="reference")
-        ax.plot(t, y, "C0", lw=1.4, label="output")
+        ax.plot(t, y, "C0", lw=1.4, label="output" if not others else f"output, {sc.get('plant', 'nominal')}")
         lim = _limits(cert, sc["name"])
         for st in sc["metrics"]["steps"]:
             t0, a, b = st["at_s"], st["from"], st["to"]
@@ -78,7 +102,7 @@ def _step_plot(cert, out: Path, unit: str, band_pct: float, data=None):
                 ax.plot([tr], [a + 0.9 * size], marker="v" if size > 0 else "^", color="C1", ls="none",
                         label="90 % by t_r,max")
             ax.axvline(t0, color="0.6", lw=0.6)
-        ax.set_title(f"{sc['name']}  ({'PASS' if sc['passed'] else 'FAIL'})", fontsize=9)
+        ax.set_title(_title(sc, others), fontsize=9, y=1.0)  # a fixed place: no bounding boxes measured to place it
         ax.set_ylabel(f"output ({unit})")
         ax.grid(alpha=0.3)
         _sparse_ticks(ax)
@@ -91,7 +115,7 @@ def _step_plot(cert, out: Path, unit: str, band_pct: float, data=None):
             uniq.setdefault(k, v)
     axes[0, 0].legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time (s)")
-    _layout(fig, len(scs))
+    _layout(fig, len(panels))
     return _png(fig)
 
 
@@ -117,21 +141,28 @@ def _layout(fig, rows: int) -> None:
 
 
 def _control_plot(cert, out: Path, data=None):
-    scs = cert["verification"]["scenarios"]
-    fig, axes = plt.subplots(len(scs), 1, figsize=(8, 2.2 * len(scs)), squeeze=False)
+    panels = _panels(cert)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 * len(panels)), squeeze=False)
     umin, umax = cert["actuator"]["min_V"], cert["actuator"]["max_V"]
-    for ax, sc in zip(axes[:, 0], scs):
+    for ax, (sc, others) in zip(axes[:, 0], panels):
+        for o in others:
+            d = _data(out, o, data)
+            ax.plot(d[:, 0], d[:, 3], color="0.65", lw=0.7, label="applied voltage, the other plants")
         d = _data(out, sc, data)
-        ax.plot(d[:, 0], d[:, 3], "C4", lw=1.2, label="applied voltage")
+        ax.plot(d[:, 0], d[:, 3], "C4", lw=1.2,
+                label="applied voltage" if not others else f"applied voltage, {sc.get('plant', 'nominal')}")
         ax.axhline(umax, color="C3", ls="--", lw=0.8, label="saturation limits")
         ax.axhline(umin, color="C3", ls="--", lw=0.8)
         ax.set_ylabel("voltage (V)")
-        ax.set_title(sc["name"], fontsize=9)
+        ax.set_title(sc["name"] if not others else sc["name"].split("@")[0], fontsize=9, y=1.0)
         ax.grid(alpha=0.3)
         _sparse_ticks(ax)
-    axes[0, 0].legend(fontsize=7)  # the same two entries in every panel: once
+    # the same entries in every panel: once, each once
+    h, lab = axes[0, 0].get_legend_handles_labels()
+    uniq = dict(zip(lab, h))
+    axes[0, 0].legend(uniq.values(), uniq.keys(), fontsize=7)
     axes[-1, 0].set_xlabel("time (s)")
-    _layout(fig, len(scs))
+    _layout(fig, len(panels))
     return _png(fig)
 
 

@@ -10,12 +10,19 @@ The engine then
    the population seeded with a Latin hypercube sample plus the family's classical starting
    points, Deb's rule as a scalar (a feasible candidate always beats an infeasible one;
    among feasible ones the objective decides, among infeasible ones the total relative
-   violation);
+   violation). With ``loop_first`` (a robust design's many plants: see
+   :data:`synth.families.base.LOOP_FIRST_PLANTS`) the screen (the family's cut runs) leaves a
+   candidate that misses a loop requirement (stability, margins, peaks: none needs a run)
+   unsimulated: its run requirements count as undefined, so it ranks behind the candidates that
+   meet the loop requirements, among its kind by its loop violation. Two thirds of a robust PID's
+   candidates are such (2011 of 2928 measured on ipmc2-position-robust);
 2. **refines** the best distinct candidates with a batched compass search (every
    coordinate's +/- step evaluated in one call, a longer stride after a success, steps halve
    when nothing improves), which suits a merit that is piecewise (STEPSPECS interpolation
    indices, crossovers that appear) and whose best points sit where several requirements are
    active at once (measured: it ended within 1 % of a long run more often than CMA-ES did);
+   once it holds a feasible point, candidates that miss a loop requirement are not simulated
+   either (they cannot be the move: the steps taken are those of exact merits);
 3. returns the best candidate, the archive's statistics and every setting, for the family to
    verify exactly and certify.
 
@@ -60,6 +67,10 @@ class SearchSpace:
     starts: list = field(default_factory=list)
     screen: object = None
     parts: list = field(default_factory=list)  # sub-boxes (lower, upper): the local phase starts in each of them too
+    # ``evaluate`` with the points that miss a requirement no run is needed for left unsimulated: their merit is then
+    # only known to be infeasible (>= the feasible_below of engine_search), which is all a search that holds a
+    # feasible point needs of them; the local phase uses it once it has one
+    evaluate_feasible: object = None
 
 
     @property
@@ -78,6 +89,7 @@ class EngineSettings:
     local_starts: int = 3
     restarts: int = 1           # independent differential-evolution runs (each ``population`` x ``generations``)
     strategy: str = "best1bin"  # scipy's differential-evolution strategy
+    loop_first: bool = False    # the space's screen leaves loop-infeasible candidates unsimulated (reported only)
 
 
 @dataclass
@@ -92,6 +104,9 @@ class EngineResult:
     wall_s: float
     archive_best: list = field(default_factory=list)  # the best distinct points found, merit ascending
     screen_repeated: bool = False  # the screen found nothing feasible: the global phase ran again on whole runs
+    warm: str | None = None  # "used": the local phase from the warm points found a feasible design, no global phase;
+    #                          "fell back": it did not, and the global phase ran as without them; None: no warm points
+    warm_evaluations: int = 0  # whole-run evaluations of the warm points and their local phase (part of the local ones)
 
 
 class _Counted:
@@ -103,10 +118,10 @@ class _Counted:
         self.X: list = []
         self.m: list = []
 
-    def __call__(self, X: np.ndarray) -> np.ndarray:
+    def __call__(self, X: np.ndarray, fn=None) -> np.ndarray:
         X = np.clip(np.atleast_2d(np.asarray(X, float)), self.space.lower, self.space.upper)
         with np.errstate(all="ignore"):
-            m = np.asarray(self.fn(X), float)
+            m = np.asarray((fn or self.fn)(X), float)
         m = np.where(np.isfinite(m), m, 1e300)
         self.X.append(X)
         self.m.append(m)
@@ -133,22 +148,30 @@ def _latin_hypercube(n: int, d: int, rng) -> np.ndarray:
     return u
 
 
-def _local_compass(f, x0, m0, lo, hi, free, width, budget):
-    """Compass search from ``x0``: every free coordinate's +/- step in one batch; a step halves when none improves."""
+def _local_compass(f, x0, m0, lo, hi, free, width, budget, feasible=None, feasible_below=np.inf):
+    """Compass search from ``x0``: every free coordinate's +/- step in one batch; a step halves when none improves.
+
+    ``feasible`` (the space's ``evaluate_feasible``) scores the candidates once ``x`` is feasible (merit below
+    ``feasible_below``): a candidate it leaves unsimulated is infeasible, so it could not have been the move;
+    the search takes the same steps as on exact merits.
+    """
     x, m = x0.copy(), m0
+
+    def h(C):
+        return f(C, feasible if (feasible is not None and m < feasible_below) else None)
     step = 0.05 * width
     E = np.eye(len(lo))[free]
     used = 0
     while used < budget and np.any(step[free] > 1e-6 * width[free]):
         C = np.clip(np.concatenate([x + step * E, x - step * E]), lo, hi)
-        mc = f(C)
+        mc = h(C)
         used += len(C)
         j = int(np.argmin(mc))
         if mc[j] < m:
             move = C[j] - x
             x, m = C[j], float(mc[j])
             ext = np.clip(x + move, lo, hi)  # a longer stride in the direction that worked
-            me = float(f(ext[None, :])[0])
+            me = float(h(ext[None, :])[0])
             used += 1
             if me < m:
                 x, m = ext, me
@@ -158,7 +181,7 @@ def _local_compass(f, x0, m0, lo, hi, free, width, budget):
 
 
 def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(),
-                  feasible_below: float = 1e6) -> EngineResult:
+                  feasible_below: float = 1e6, warm=None) -> EngineResult:
     """Global (differential evolution) then local (compass) search of ``space`` (see the module docstring).
 
     Parameters
@@ -167,6 +190,11 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
     settings : EngineSettings
     feasible_below : float
         Merits below this are feasible designs (the evaluator's INFEASIBLE_BASE).
+    warm : array_like (k, D), optional
+        Points of an earlier search of a closely related problem (the same box, a few plants more: a design
+        pool's round). They are scored on whole runs and the local phase starts from the best distinct of
+        them; only when that finds no feasible point does the global phase run (as without them, the warm
+        points kept in the archive).
 
     Returns
     -------
@@ -208,11 +236,35 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
             nit += int(res.nit)
         return nit
 
+    def local_phase():
+        # a compass search from each of the best distinct points (whole runs), and from the best of each sub-box
+        if not (d and settings.local_evaluations > 0):
+            return
+        X, m = f.arrays()
+        idx = _distinct_best(X, m, settings.local_starts, width)
+        for plo, phi in space.parts:
+            inside = np.flatnonzero(np.all((X >= np.asarray(plo)) & (X <= np.asarray(phi)), axis=1))
+            if inside.size and not any(np.all((X[j] >= plo) & (X[j] <= phi)) for j in idx):
+                idx.append(int(inside[np.argmin(m[inside])]))
+        per = settings.local_evaluations // max(len(idx), 1)
+        for i in idx:
+            _local_compass(f, X[i], float(m[i]), lo, hi, free, width, per, space.evaluate_feasible, feasible_below)
+
     gens = 0
     repeated = False
+    warm_used, warm_state, n_warm = False, None, 0
+    if warm is not None and d:
+        # a design pool's round: the problem gained a few plants, so its best designs sit near the last round's;
+        # the local phase from those settles it, and the global phase is the fallback when none of them leads to
+        # a feasible design (then the search is the cold one, with the warm points in its archive)
+        f(np.asarray(warm, float).reshape(-1, lo.size))
+        local_phase()
+        n_warm = sum(len(m) for m in f.m)
+        warm_used = float(np.min(f.arrays()[1])) < feasible_below
+        warm_state = "used" if warm_used else "fell back"
     if d == 0:
         f(x_fixed[None, :])
-    else:
+    elif not warm_used:
         gens = global_phase(g)
         if g is not f and float(np.min(g.arrays()[1])) >= feasible_below:
             # nothing feasible on the cut runs: a loop slower than the cut cannot show that it settles, so every
@@ -221,9 +273,9 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
             repeated = True
             gens += global_phase(f)
     n_screened = sum(len(m) for m in g.m) if g is not f else 0
-    n_global = n_screened + (sum(len(m) for m in f.m) if (repeated or g is f) else 0)
+    n_global = n_screened + (sum(len(m) for m in f.m) - n_warm if (repeated or g is f) and not warm_used else 0)
     n_whole_global = sum(len(m) for m in f.m)  # whole-run evaluations before the local phase
-    if g is not f and g.X and not repeated:
+    if g is not f and g.X and not repeated and not warm_used:
         # the global phase's best distinct points, re-scored exactly: the local phase starts from these; with
         # sub-boxes named by the family (structurally different controllers), the best of each joins them
         Xg, mg = g.arrays()
@@ -233,30 +285,23 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
             if inside.size:
                 idx.append(int(inside[np.argmin(mg[inside])]))
         f(Xg[sorted(set(idx))])
-    # local: a compass search from each of the best distinct points (whole runs), and from the best of each sub-box
-    if d and settings.local_evaluations > 0:
-        X, m = f.arrays()
-        idx = _distinct_best(X, m, settings.local_starts, width)
-        for plo, phi in space.parts:
-            inside = np.flatnonzero(np.all((X >= np.asarray(plo)) & (X <= np.asarray(phi)), axis=1))
-            if inside.size and not any(np.all((X[j] >= plo) & (X[j] <= phi)) for j in idx):
-                idx.append(int(inside[np.argmin(m[inside])]))
-        per = settings.local_evaluations // max(len(idx), 1)
-        for i in idx:
-            _local_compass(f, X[i], float(m[i]), lo, hi, free, width, per)
+    if not warm_used:
+        local_phase()
     if not f.X:
         f(x_fixed[None, :])
     X, m = f.arrays()
     i = int(np.argmin(m))
     best = [(float(m[j]), X[j].copy()) for j in _distinct_best(X, m, 8, width)]
     n_exact = len(m)
-    if g is f:  # no screen: the global phase's evaluations are whole runs, the rest is the local phase
+    if warm_used:  # the warm points and their local phase: every evaluation a whole run
+        n_all, n_local = n_exact, n_exact
+    elif g is f:  # no screen: the global phase's evaluations are whole runs, the rest is the local phase
         n_all, n_local = n_exact, n_exact - n_global
-    elif repeated:  # the screened phase, then a whole-run global phase, then the local phase
-        n_all, n_local = n_screened + n_exact, n_exact - n_whole_global
+    elif repeated:  # the screened phase, then a whole-run global phase, then the local phase (the warm points' too)
+        n_all, n_local = n_screened + n_exact, n_exact - n_whole_global + n_warm
     else:  # the screened phase; every whole-run evaluation (re-scoring its best, the local phase) counts as local
         n_all, n_local = n_screened + n_exact, n_exact
     return EngineResult(x=X[i].copy(), merit=float(m[i]), evaluations=n_all, global_evaluations=n_global,
                         local_evaluations=n_local, generations=gens,
                         feasible_evaluations=int(np.sum(m < feasible_below)), wall_s=time.perf_counter() - t0,
-                        archive_best=best, screen_repeated=repeated)
+                        archive_best=best, screen_repeated=repeated, warm=warm_state, warm_evaluations=n_warm)

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..amplitude import derived_name, linear_range_scale, reach_scale, rung_scale, step_only
 from ..analysis.margins import frequency_grid
-from ..analysis.peaks import PEAK_NAMES, batch_peaks, golden_max
+from ..analysis.peaks import PEAK_NAMES, PeakBlock, stacked_peaks
 from ..analysis.stepinfo import WINDOW_COLUMNS, window_metrics
 from ..problem import DesignProblem
 from ..requirements import SCENARIO, SSE_TOL_PCT, STEP, by_scope
@@ -78,6 +78,11 @@ class ControllerBatch:
     @property
     def size(self) -> int:
         return self.A.shape[0]
+
+    def take(self, rows) -> "ControllerBatch":
+        """The controllers ``rows`` (their realisations; without ``feedback``, which only the loop requirements use)."""
+        return ControllerBatch(self.A[rows], self.Br[rows], self.By[rows], self.C[rows], np.asarray(self.Dr)[rows],
+                               np.asarray(self.Dy)[rows], self.Baw[rows])
 
     @classmethod
     def of(cls, controller: DiscreteSS, anti_windup) -> "ControllerBatch":
@@ -337,18 +342,45 @@ class BatchEvaluator:
         return cols
 
     # ------------------------------------------------------------------
-    def evaluate(self, batch: ControllerBatch, table: bool = False) -> BatchResult:
+    def evaluate(self, batch: ControllerBatch, table: bool = False, skip_loop_infeasible: bool = False) -> BatchResult:
         """Objective, violation and feasibility of every controller of ``batch`` on every plant.
 
         With ``table`` the values of every requirement instance are kept (``BatchResult.values``).
+        With ``skip_loop_infeasible`` a controller that misses a loop requirement (stability, margins, peaks,
+        crossover: none of them needs a run) on some plant is not simulated: its run requirements are undefined,
+        so its merit is INFEASIBLE_BASE or more, as its exact merit is; for a search that holds a feasible point
+        (the engine's local phase) the outcome is the same, at the cost of the runs of the feasible ones only.
         """
-        pr = self.problem
-        B, M = batch.size, len(self.plants)
+        B = batch.size
         col_index = {(c.plant, c.scenario, c.step, c.name): k for k, c in enumerate(self.columns)}
         V = np.full((B, len(self.columns)), np.nan)
+        excess = self._loop_columns(batch, V, col_index, table)
+        run = np.arange(B)
+        if skip_loop_infeasible:
+            loop_cols = [k for k, c in enumerate(self.columns) if c.scenario is None]
+            run = np.flatnonzero(self._violation(V, excess, loop_cols) <= 0.0)
+        settle, other = np.zeros((len(self.plants), B)), np.zeros((len(self.plants), B))
+        if run.size == B:
+            self._run_columns(batch, V, col_index, settle, other)
+        elif run.size:
+            Vr, sr, orr = V[run], settle[:, run], other[:, run]
+            self._run_columns(batch.take(run), Vr, col_index, sr, orr)
+            V[run], settle[:, run], other[:, run] = Vr, sr, orr
+        viol = self._violation(V, excess, range(len(self.columns)))
+        pr = self.problem
+        objective = (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
+            if pr.objective in ("fastest_settling", "effort", "load_iae") else other.sum(axis=0)
+        return BatchResult(objective, viol, viol <= 0.0, self.columns, V if table else None)
+
+    def _loop_columns(self, batch: ControllerBatch, V, col_index, table: bool) -> dict:
+        """Fill ``V``'s loop requirements (every plant); returns how far |L| exceeds 1 above ``crossover_max`` per
+        plant (log |L|, nepers: the crossover's miss)."""
+        pr = self.problem
+        B, M = batch.size, len(self.plants)
         resp = batch.feedback if batch.feedback is not None else ModalResponse(batch)
         rq = pr.requirements
         excess = {}  # plant -> how far |L| exceeds 1 above crossover_max (log |L|, nepers): the crossover's miss
+        blocks = []  # (plant, its stable rows, PeakBlock): the closed-loop peaks, refined together after the loop
         for i, G in enumerate(self.ss):
             pmax, T1 = _closed_loop(batch, G, exact=table, tf=(self.plants[i].num, self.plants[i].den))
             V[:, col_index[(i, None, None, "closed_loop_stable")]] = pmax
@@ -362,18 +394,24 @@ class BatchEvaluator:
                 f, z, Gz = self._grid(i)
                 Cz = resp.grid(z)
                 L = Cz * Gz[None, :]
-                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max, C=Cz, G=Gz,
-                                     unmodelled=rq.unmodelled_dynamics)
+                q = _loop_quantities(L, f, resp, self.plants[i], self.Ts, want, rq.crossover_max)
                 if "crossover" in want:
                     excess[i] = q["crossover_excess"]
-                bad = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None,
-                       "complementary_peak": np.inf, "disk_margin": -np.inf, "noise_gain": np.inf,
-                       "unmodelled_dynamics": np.inf}
-                for name in want:
-                    fill = bad[name]
+                for name in want & q.keys():
+                    fill = _UNSTABLE_VALUE[name]
                     V[:, col_index[(i, None, None, name)]] = q[name] if fill is None else np.where(stable, q[name], fill)
-        settle = np.zeros((M, B))
-        other = np.zeros((M, B))
+                blocks += [(i, stable, b) for b in _peak_blocks(want, f, self.plants[i], Cz, Gz, rq.unmodelled_dynamics)]
+        # every plant's peaks refined in one golden-section search (the same numbers as one plant at a time)
+        peaks = stacked_peaks([b for _, _, b in blocks], resp.at, self.Ts)
+        for (i, stable, b), v in zip(blocks, peaks):
+            V[:, col_index[(i, None, None, b.name)]] = np.where(stable, v, _UNSTABLE_VALUE[b.name])
+        return excess
+
+    def _run_columns(self, batch: ControllerBatch, V, col_index, settle, other) -> None:
+        """Simulate every scenario (and amplitude check) of every plant and fill ``V``'s run requirements, the worst
+        settling ``settle`` (M, B) and the other objectives' ``other`` (M, B) in place."""
+        pr = self.problem
+        B, M = batch.size, len(self.plants)
         # (M, B): algebraic loop without a solution (none with dead time: the feedthrough acts on u_{k-N})
         ill = ((1.0 - batch.Dy[None, :] * self.PD[:, None]) <= 0) & (self.PN[:, None] == 0)
         loops = self._loops(batch)
@@ -424,11 +462,15 @@ class BatchEvaluator:
                         V[:, k] = val[i]
             if pr.objective == "load_iae":
                 if "load_iae_all" in rig:
-                    other = np.maximum(other, rig["load_iae_all"])
+                    other[:] = np.maximum(other, rig["load_iae_all"])
             elif pr.objective != "fastest_settling" and sc.rung is None:  # integral objectives: the spec's scenarios
-                other = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
-        viol = np.zeros(B)
-        for k, c in enumerate(self.columns):
+                other[:] = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
+
+    def _violation(self, V, excess, columns) -> np.ndarray:
+        """(B,): the total violation of ``columns`` (indices into the table) per controller (:func:`_viol`)."""
+        viol = np.zeros(V.shape[0])
+        for k in columns:
+            c = self.columns[k]
             if c.excused:
                 continue
             if c.name == "closed_loop_stable":
@@ -440,10 +482,7 @@ class BatchEvaluator:
                 viol += np.where(V[:, k] <= c.limit, 0.0, np.minimum(excess[c.plant], UNDEFINED_VIOLATION) + 1e-3)
             else:
                 viol += _viol(V[:, k], c.limit, c.kind)
-        objective = (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
-            if pr.objective in ("fastest_settling", "effort", "load_iae") else other.sum(axis=0)
-        res = BatchResult(objective, viol, viol <= 0.0, self.columns, V if table else None)
-        return res
+        return viol
 
     def _loops(self, batch: ControllerBatch) -> tuple:
         """Stacked plant and controller arrays of every (plant, controller) loop: plant-major rows."""
@@ -838,7 +877,10 @@ def _refine(f_lo, f_hi, g_lo, g_hi, fun, iters: int = 24):
     return np.where(np.abs(fa) < np.abs(fb), a, b)
 
 
-_FLOAT_MAX = float(np.finfo(float).max)
+# an unstable loop's value of each loop requirement (None: the value as computed)
+_UNSTABLE_VALUE = {"phase_margin": -np.inf, "gain_margin": -np.inf, "peak_sensitivity": np.inf, "crossover": None,
+                   "complementary_peak": np.inf, "disk_margin": -np.inf, "noise_gain": np.inf,
+                   "unmodelled_dynamics": np.inf}
 
 
 def _horner(p, x):
@@ -868,15 +910,12 @@ def _peak_limits(rq) -> list:
     return out
 
 
-def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None, C=None, G=None, unmodelled=None):
+def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None):
     """The loop requirements' values per row of L (on the grid ``f``), refined on the exact loop response.
 
     ``phase_margin``: smallest |PM| over every gain crossover, deg; ``gain_margin``: smallest |GM|
-    over every phase crossover, dB; ``peak_sensitivity``: max |1/(1+L)|; ``crossover``: the
-    highest frequency with |L| >= 1, Hz (Nyquist if |L| >= 1 there); ``complementary_peak``,
-    ``disk_margin`` (deg), ``noise_gain``, ``unmodelled_dynamics``: :func:`synth.analysis.peaks.batch_peaks`
-    (needs the grid's controller and plant responses ``C``, ``G``, and the weight ``unmodelled``).
-    Only those in ``want``.
+    over every phase crossover, dB; ``crossover``: the highest frequency with |L| >= 1, Hz (Nyquist if
+    |L| >= 1 there). Only those in ``want``; the peaks (max |1/(1+L)|, PEAK_NAMES) are :func:`_peak_blocks`.
     """
     B = L.shape[0]
     num, den = plant.num, plant.den
@@ -929,30 +968,18 @@ def _loop_quantities(L, f, resp, plant, Ts, want, crossover_max=None, C=None, G=
             gn = np.abs(20 * np.log10(np.abs(Ln)))
         gm = np.where(np.isfinite(Ln) & (np.real(Ln) < 0), np.minimum(gm, gn), gm)
         out["gain_margin"] = gm
-    if "peak_sensitivity" in want:
-        with np.errstate(all="ignore"):
-            S = np.abs(1.0 / (1.0 + L))
-        S = np.where(np.isfinite(S), S, np.inf)
-        k = np.argmax(S, axis=1)
-        rows = np.arange(B)
-        a = f[np.maximum(k - 1, 0)]
-        b = f[np.minimum(k + 1, f.size - 1)]
-        best = S[rows, k]
-
-        def sens(x):
-            with np.errstate(all="ignore"):
-                v = np.abs(1.0 / (1.0 + loop(rows, x)))
-            v[v == np.inf] = _FLOAT_MAX  # as np.nan_to_num(v, nan=inf), without its overhead on small arrays
-            v[np.isnan(v)] = np.inf
-            return v
-        # golden-section search for the peak between the grid's neighbours of the largest sample
-        out["peak_sensitivity"] = golden_max(sens, a, b, best, 30)
-    peaks = [n for n in PEAK_NAMES if n in want]
-    if peaks:
-        def cg(rows, fq):
-            zq = np.exp(2j * np.pi * fq * Ts)
-            return resp.at(rows, zq), _horner(num, zq) / _horner(den, zq)
-        band_top = plant.band_hz[1] if plant.band_hz is not None else None
-        weight = None if unmodelled is None else (lambda fq: unmodelled.magnitude(fq, band_top))
-        out.update(batch_peaks(C, G, f, cg, peaks, weight))
     return out
+
+
+def _peak_blocks(want, f, plant, C, G, unmodelled=None) -> list:
+    """The closed-loop peaks ``want`` asks of one plant (max |1/(1+L)| and PEAK_NAMES), as blocks for
+    :func:`synth.analysis.peaks.stacked_peaks`, which refines every plant's at once.
+
+    ``C``, ``G``: the controllers' and the plant's responses on the grid ``f`` (Hz); ``unmodelled``: the
+    weight of ``unmodelled_dynamics``.
+    """
+    band_top = plant.band_hz[1] if plant.band_hz is not None else None
+    names = (["peak_sensitivity"] if "peak_sensitivity" in want else []) + [n for n in PEAK_NAMES if n in want]
+    num, den = np.asarray(plant.num, float), np.asarray(plant.den, float)
+    return [PeakBlock(n, C, G, f, num, den, *((unmodelled, band_top) if n == "unmodelled_dynamics" else ()))
+            for n in names]

@@ -77,3 +77,34 @@ def test_unmodelled_weight_and_its_peak():
     L = np.polyval(np.polymul(num, p.num), z) / np.polyval(np.polymul(den, p.den), z)
     wt = w.magnitude(f, p.band_hz[1]) * np.abs(L / (1 + L))
     assert pk.unmodelled_peak == pytest.approx(wt.max(), rel=1e-6) and pk.unmodelled_peak >= wt.max() * (1 - 1e-12)
+
+
+def test_stacked_peaks_are_each_block_alone_and_at_least_the_grid():
+    """Two plants and every peak refined in one golden-section search give, bit for bit, what each block gives
+    searched alone (the search works row by row), and never less than the grid's largest sample."""
+    from synth.analysis.margins import frequency_grid
+    from synth.analysis.peaks import PeakBlock, closed_loop_magnitude, stacked_peaks
+    rng = np.random.default_rng(3)
+    Ts = 0.004
+    k = 1.0 + rng.random(6)  # six proportional-integral controllers C(z) = k (z - 0.99) / (z - 1)
+
+    def c_at(rows, z):
+        return k[rows] * (z - 0.99) / (z - 1.0)
+    w = UnmodelledDynamics(0.2, 2.0, 2.0)
+    blocks = []
+    for name in ("ipmc1-position", "ipmc3-position"):
+        p = load_plant(name)
+        f = frequency_grid(Ts, p.num, p.den, n=300)
+        z = np.exp(2j * np.pi * f * Ts)
+        G = np.polyval(p.num, z) / np.polyval(p.den, z)
+        Cg = c_at(np.repeat(np.arange(6), f.size), np.tile(z, 6)).reshape(6, f.size)
+        blocks += [PeakBlock(n, Cg, G, f, np.asarray(p.num, float), np.asarray(p.den, float),
+                             *((w, 10.0) if n == "unmodelled_dynamics" else ()))
+                   for n in ("peak_sensitivity", "complementary_peak", "disk_margin", "unmodelled_dynamics")]
+    together = stacked_peaks(blocks, c_at, Ts)
+    for blk, v in zip(blocks, together):
+        (alone,) = stacked_peaks([blk], c_at, Ts)
+        assert np.array_equal(v, alone)
+        if blk.name == "complementary_peak":
+            assert np.all(v >= closed_loop_magnitude(blk.name, blk.Cg, blk.Gg[None, :]).max(axis=1))
+    assert not np.array_equal(together[0], together[4])  # the two plants' blocks differ: a real stack

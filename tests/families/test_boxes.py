@@ -83,3 +83,15 @@ def test_default_weights_of_lqr_and_mpc_are_drawn_in_the_plant_s_gain_scale(tmp_
     ps = load_problem(tmp_path / "set.yaml")
     names, lo, hi, kinds = lqr_space(ps, ps.controller)
     assert (lo[0], hi[0]) == (0.0, 1.0) and kinds[0][0].kind == "user"
+
+
+def test_a_robust_design_screens_the_loop_requirements_first_unless_told():
+    """The global phase ranks loop-infeasible candidates last (unsimulated) for a robust design's many plants only,
+    and the spec's ``engine.loop_first`` overrides the rule either way."""
+    from synth.families.base import LOOP_FIRST_PLANTS, EngineOptions, screens_loop_first
+    auto = EngineOptions()
+    assert auto.loop_first is None
+    assert not screens_loop_first(auto, 1) and not screens_loop_first(auto, LOOP_FIRST_PLANTS - 1)
+    assert screens_loop_first(auto, LOOP_FIRST_PLANTS) and screens_loop_first(auto, 11)
+    assert not screens_loop_first(EngineOptions(loop_first=False), 11)
+    assert screens_loop_first(EngineOptions(loop_first=True), 1)

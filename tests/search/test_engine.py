@@ -67,3 +67,25 @@ def test_a_screen_that_finds_feasible_candidates_is_not_repeated():
                      screen=lambda X: _rastrigin_with_constraint(X) * 0.5)
     assert not engine_search(sp, EngineSettings(seed=0, population=20, generations=20,
                                                 local_evaluations=100)).screen_repeated
+
+
+def test_warm_points_replace_the_global_phase_when_they_lead_to_a_feasible_design():
+    sp, calls = _counted_space(lambda X: _rastrigin_with_constraint(X) * 0.5)
+    res = engine_search(sp, EngineSettings(seed=0, population=20, generations=20, local_evaluations=200),
+                        warm=np.array([[0.5, -0.1], [0.2, -0.4]]))
+    assert res.warm == "used" and calls["screen"] == 0 and res.generations == 0
+    assert np.allclose(res.x, [0.3, -0.2], atol=1e-3) and res.merit < 1e-5
+    assert calls["exact"] == res.evaluations == res.warm_evaluations == res.local_evaluations
+
+
+def test_warm_points_that_lead_nowhere_fall_back_to_the_global_phase():
+    # x0 > 3 is a flat infeasible plateau: a compass search from there never improves
+    def merit(X):
+        return np.where(X[:, 0] > 3.0, 1e6 + 1.0, _rastrigin_with_constraint(X))
+    sp = SearchSpace(("a", "b"), np.array([-5.0, -5.0]), np.array([5.0, 5.0]), merit)
+    settings = EngineSettings(seed=1, population=40, generations=60, local_evaluations=400)
+    res = engine_search(sp, settings, warm=np.array([[4.5, 4.5]]))
+    cold = engine_search(sp, settings)
+    assert res.warm == "fell back" and res.generations == cold.generations > 0
+    assert np.allclose(res.x, [0.3, -0.2], atol=1e-3) and res.merit < 1e-5
+    assert res.evaluations == res.global_evaluations + res.local_evaluations > res.warm_evaluations > 0
