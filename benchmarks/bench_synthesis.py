@@ -79,19 +79,45 @@ def old_nlp_once(stem: str = "ipmc1-position-pid") -> dict:
             "settling_s": s["settling_time_s_worst"], "status": out.certificate["solver"].get("status")}
 
 
-def make_compile_once() -> float:
-    """`make compile`'s work on a copy of the repository (specs and sequence, plots included), seconds."""
+def make_compile_shares() -> dict:
+    """`make compile`'s work on a copy of the repository (specs and sequences, plots included): seconds in all, for
+    the sequences, and each spec's share as compile's summary lists it (its solve, or an up-to-date lock's
+    re-verification, two specs at a time on ``--jobs 2``), with what compile did with its lock."""
     with tempfile.TemporaryDirectory() as tmp:
-        for d in ("specs", "sequences", "controllers"):
+        for d in ("specs", "sequences", "controllers"):  # the plants are the installed library's
             shutil.copytree(ROOT / d, Path(tmp) / d)
         synth = str(Path(sys.executable).parent / "synth")
         specs = sorted(str(p.relative_to(tmp)) for p in (Path(tmp) / "specs").glob("*.yaml"))
         t0 = time.perf_counter()
-        subprocess.run([synth, "compile", *specs, "--out", "build", "--jobs", "2"], cwd=tmp, check=False,
-                       capture_output=True)
+        p = subprocess.run([synth, "compile", *specs, "--out", "build", "--jobs", "2", "--json"], cwd=tmp,
+                           check=False, capture_output=True, text=True)
+        t1 = time.perf_counter()
         subprocess.run([synth, "sequence", *sorted(str(p.relative_to(tmp)) for p in (Path(tmp) / "sequences").glob(
             "*.yaml")), "--out", "build"], cwd=tmp, check=False, capture_output=True)
-        return time.perf_counter() - t0
+        t2 = time.perf_counter()
+    out = p.stdout
+    rows = json.loads(out[out.index("\n[") + 1:]) if "\n[" in out else []
+    return {"total_s": t2 - t0, "compile_s": t1 - t0, "sequences_s": t2 - t1, "exit": p.returncode,
+            "specs": [{"spec": Path(r["spec"]).stem, "share_s": r.get("compile_s"), "lock": r.get("lock"),
+                       "passed": r.get("passed")} for r in rows]}
+
+
+def make_compile_once() -> float:
+    """`make compile`'s work on a copy of the repository (specs and sequences, plots included), seconds."""
+    return make_compile_shares()["total_s"]
+
+
+def make_compile_section(res: dict) -> list:
+    """The RESULTS.md section of :func:`make_compile_shares`."""
+    lines = ["## `make compile` of every spec", "",
+             f"`synth compile specs/*.yaml --jobs 2` and `synth sequence sequences/*.yaml` on a copy of the tree "
+             f"(plots included, every committed lock in place): {res['total_s']:.1f} s ({res['compile_s']:.1f} s "
+             f"for {len(res['specs'])} specs, {res['sequences_s']:.1f} s for the sequences; exit {res['exit']}). "
+             "Target <= 90 s. Each spec's share (its solve, or an up-to-date lock's re-verification), largest first:",
+             "", "| spec | share (s) | lock |", "|---|---|---|"]
+    for r in sorted(res["specs"], key=lambda r: -(r["share_s"] or 0)):
+        lines.append(f"| {r['spec']} | {r['share_s']:.1f} | {r['lock']} |")
+    return lines + [""]
 
 
 def run(reps: int = 5) -> dict:

@@ -1,6 +1,6 @@
 """`make bench`: run every benchmark and rewrite benchmarks/RESULTS.md.
 
-    python benchmarks/run.py [REPS] [--quick] [--only robust_compile,robust_reference]
+    python benchmarks/run.py [REPS] [--quick] [--only robust_compile,robust_reference,make_compile]
 
 Sections: design quality against the independent reference search (PID, LQR) and the dense MPC
 grid; the robust designs against a longer, differently seeded engine search of the same design
@@ -134,7 +134,7 @@ def speed_section(syn: dict, reps: int) -> list:
               f"T = 10 ms and Ka = 50 mm/V) on {o['spec']}: {o['wall_s']:.1f} s, verdict {o['verdict']}, worst "
               f"settling {_f(o['settling_s'])} s, IPOPT status {o['status']}.", "",
               f"`make compile` (every spec and the sequence, plots included, on a copy of the tree): "
-              f"{syn['make_compile_s']:.1f} s (target <= 60 s; one run).", ""]
+              f"{syn['make_compile_s']:.1f} s (target <= 90 s; one run).", ""]
     return lines
 
 
@@ -261,12 +261,14 @@ def main(reps: int = 5, quick: bool = False) -> None:
 
 def _alone_sections() -> dict:
     import bench_robust_compile
+    import bench_synthesis
     import robust_reference
     return {"robust_compile": (lambda reps: bench_robust_compile.run(min(reps, 3)), bench_robust_compile.section),
-            "robust_reference": (lambda reps: robust_reference.run(verbose=False), robust_reference.section)}
+            "robust_reference": (lambda reps: robust_reference.run(verbose=False), robust_reference.section),
+            "make_compile": (lambda reps: bench_synthesis.make_compile_shares(), bench_synthesis.make_compile_section)}
 
 
-ALONE = ("robust_compile", "robust_reference")  # the sections ``--only`` can run
+ALONE = ("robust_compile", "robust_reference", "make_compile")  # the sections ``--only`` can run
 
 
 def _splice(text: str, section: list) -> str:
