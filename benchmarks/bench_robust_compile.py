@@ -6,8 +6,9 @@ Per spec, :func:`synth.pipeline.compile_spec` with ``resolve`` (the spec designe
 included, then compared with its lock), on a copy of the locks, its report and figures written to a temporary
 directory: the median of REPS compiles in one
 warm process (numba's JIT caches loaded by a first compile of another spec), for this tree and, once per spec,
-for the tree of :data:`BASELINE` (the commit before the warm design-pool rounds, the unsimulated loop-infeasible
-candidates and the stacked peak refinement), each in a process of its own. Each row also gives the design's
+for the tree of :data:`BASELINE` (the engine, the noise norm and the report's figures before the warm design-pool
+rounds, the unsimulated loop-infeasible candidates, the stacked peak refinement, the batched H2 norm and a panel
+per scenario), each in a process of its own. Each row also gives the design's
 worst settling time, its verdict, its solve rounds and the yields of its sets, so a faster compile that designs
 worse shows.
 

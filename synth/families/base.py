@@ -151,9 +151,10 @@ class Design:
 
 
 # With this many plants in synthesis the engine's global phase ranks the candidates that miss a loop requirement behind
-# the others without simulating them (``EngineOptions.loop_first``). Measured on a fresh design of every committed spec:
-# the six -robust specs (5 plants) gave the same designs or better (ipmc2-position-robust 1.403 s against 1.449 s, no
-# design-pool round) in 40-60 % of the time, while ipmc1-position-pid (one plant) gave 1.624 s against 1.516 s.
+# the others without simulating them (``EngineOptions.loop_first``). Measured on fresh designs: ipmc2-position-robust
+# (5 plants) gave 1.403 s against 1.443 s with no design-pool round, its solve 12.8 s against 26.3 s, and
+# ipmc1-position-robust the same design in 14.5 s against 16.9 s; on every spec, ipmc1-position-pid (one plant) gave
+# 1.624 s against 1.516 s.
 LOOP_FIRST_PLANTS = 4
 
 

@@ -61,8 +61,14 @@ def _panels(cert) -> list:
     """
     groups: dict = {}
     for sc in cert["verification"]["scenarios"]:
-        groups.setdefault(sc["name"].split("@")[0], []).append(sc)
+        groups.setdefault(_scenario_of(sc), []).append(sc)
     return [(runs[0], runs[1:]) for runs in groups.values()]
+
+
+def _scenario_of(sc) -> str:
+    """The scenario a run belongs to: its name without the ``@plant`` a multi-plant spec's runs carry."""
+    suffix = "@" + str(sc.get("plant", ""))
+    return sc["name"][:-len(suffix)] if sc.get("plant") and sc["name"].endswith(suffix) else sc["name"]
 
 
 def _title(first, others) -> str:
@@ -70,7 +76,7 @@ def _title(first, others) -> str:
         return f"{first['name']}  ({'PASS' if first['passed'] else 'FAIL'})"
     runs = (first,) + tuple(others)
     n_pass = sum(bool(sc["passed"]) for sc in runs)
-    return f"{first['name'].split('@')[0]}  ({'PASS' if n_pass == len(runs) else 'FAIL'} on {n_pass}/{len(runs)} plants)"
+    return f"{_scenario_of(first)}  ({'PASS' if n_pass == len(runs) else 'FAIL'} on {n_pass}/{len(runs)} plants)"
 
 
 def _step_plot(cert, out: Path, unit: str, band_pct: float, data=None):
@@ -154,7 +160,7 @@ def _control_plot(cert, out: Path, data=None):
         ax.axhline(umax, color="C3", ls="--", lw=0.8, label="saturation limits")
         ax.axhline(umin, color="C3", ls="--", lw=0.8)
         ax.set_ylabel("voltage (V)")
-        ax.set_title(sc["name"] if not others else sc["name"].split("@")[0], fontsize=9, y=1.0)
+        ax.set_title(sc["name"] if not others else _scenario_of(sc), fontsize=9, y=1.0)
         ax.grid(alpha=0.3)
         _sparse_ticks(ax)
     # the same entries in every panel: once, each once

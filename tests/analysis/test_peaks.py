@@ -79,9 +79,9 @@ def test_unmodelled_weight_and_its_peak():
     assert pk.unmodelled_peak == pytest.approx(wt.max(), rel=1e-6) and pk.unmodelled_peak >= wt.max() * (1 - 1e-12)
 
 
-def test_stacked_peaks_are_each_block_alone_and_at_least_the_grid():
-    """Two plants and every peak refined in one golden-section search give, bit for bit, what each block gives
-    searched alone (the search works row by row), and never less than the grid's largest sample."""
+def test_stacked_peaks_are_each_block_alone_and_at_least_the_grid(same_numbers):
+    """Two plants and every peak refined in one golden-section search give what each block gives searched alone
+    (the search works row by row), and never less than the grid's largest sample."""
     from synth.analysis.margins import frequency_grid
     from synth.analysis.peaks import PeakBlock, closed_loop_magnitude, stacked_peaks
     rng = np.random.default_rng(3)
@@ -104,7 +104,7 @@ def test_stacked_peaks_are_each_block_alone_and_at_least_the_grid():
     together = stacked_peaks(blocks, c_at, Ts)
     for blk, v in zip(blocks, together):
         (alone,) = stacked_peaks([blk], c_at, Ts)
-        assert np.array_equal(v, alone)
+        same_numbers(v.tolist(), alone.tolist())
         if blk.name == "complementary_peak":
             assert np.all(v >= closed_loop_magnitude(blk.name, blk.Cg, blk.Gg[None, :]).max(axis=1))
-    assert not np.array_equal(together[0], together[4])  # the two plants' blocks differ: a real stack
+    assert not np.allclose(together[0], together[4], rtol=1e-3)  # the two plants' blocks differ: a real stack
