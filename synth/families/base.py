@@ -223,6 +223,12 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
         m = ev.evaluate(batch, skip_loop_infeasible=skip).merit
         return np.where(extra > 0, np.maximum(m, INFEASIBLE_BASE) + extra, m)
 
+    def merit_below(X, below):  # SearchSpace.evaluate_below: the exact evaluator, merits bounded against ``below``
+        batch, extra = batch_of(np.atleast_2d(X))
+        res = exact.evaluate(batch, below=below)
+        return np.where(extra > 0, np.maximum(res.merit, INFEASIBLE_BASE) + extra, res.merit), \
+            res.exact if res.exact is not None else np.ones(len(extra), bool)
+
     loop_first = screens_loop_first(options, len(problem.members))
     settings = EngineSettings(seed=options.seed, population=options.population, generations=options.generations,
                               local_evaluations=options.local_evaluations, local_starts=options.local_starts,
@@ -235,7 +241,7 @@ def run_engine(problem: DesignProblem, names, lower, upper, batch_of, options: E
     for rnd in range(MAX_BOX_EXTENSIONS + 1):
         space = SearchSpace(tuple(names), box.lower.copy(), box.upper.copy(), merit, starts,
                             (lambda X: merit(X, screen, loop_first)) if screen is not None else None, parts,
-                            lambda X: merit(X, exact, True))
+                            merit_below)
         res = engine_search(space, settings, INFEASIBLE_BASE, warm)
         if rnd == MAX_BOX_EXTENSIONS:
             break
@@ -281,6 +287,7 @@ def engine_report(res, settings, box: SearchBox, x, merit, problem, **extra) -> 
             "evaluations": res.evaluations, "global_evaluations": res.global_evaluations,
             "local_evaluations": res.local_evaluations, "generations": res.generations,
             "feasible_evaluations": res.feasible_evaluations, "members": len(problem.members),
+            **({"bounded_evaluations": res.bounded_evaluations} if res.bounded_evaluations else {}),
             "settings": {"seed": settings.seed, "population": settings.population, "generations": settings.generations,
                          "local_evaluations": settings.local_evaluations, "local_starts": settings.local_starts,
                          **({"loop_first": True} if settings.loop_first else {})},

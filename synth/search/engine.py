@@ -67,10 +67,11 @@ class SearchSpace:
     starts: list = field(default_factory=list)
     screen: object = None
     parts: list = field(default_factory=list)  # sub-boxes (lower, upper): the local phase starts in each of them too
-    # ``evaluate`` with the points that miss a requirement no run is needed for left unsimulated: their merit is then
-    # only known to be infeasible (>= the feasible_below of engine_search), which is all a search that holds a
-    # feasible point needs of them; the local phase uses it once it has one
-    evaluate_feasible: object = None
+    # ``evaluate_below(X, below)`` -> (merit, exact): ``evaluate`` where a point whose merit is ``below`` (a feasible
+    # merit) or more may be left with only that known (``exact`` False: a loop requirement missed, or a lower bound
+    # from the first part of the runs reaching ``below``), which is all a compass step from a point of merit
+    # ``below`` needs of it; the local phase uses it once it holds a feasible point
+    evaluate_below: object = None
 
 
     @property
@@ -107,6 +108,7 @@ class EngineResult:
     warm: str | None = None  # "used": the local phase from the warm points found a feasible design, no global phase;
     #                          "fell back": it did not, and the global phase ran as without them; None: no warm points
     warm_evaluations: int = 0  # whole-run evaluations of the warm points and their local phase (part of the local ones)
+    bounded_evaluations: int = 0  # local evaluations decided without whole runs (SearchSpace.evaluate_below)
 
 
 class _Counted:
@@ -117,11 +119,19 @@ class _Counted:
         self.fn = fn
         self.X: list = []
         self.m: list = []
+        self.bounded = 0  # evaluations whose merit was only bounded (kept out of the archive)
 
-    def __call__(self, X: np.ndarray, fn=None) -> np.ndarray:
+    def __call__(self, X: np.ndarray, below=None) -> np.ndarray:
+        """Merits of the points ``X``; with ``below`` (a feasible merit) those only known to be ``below`` or more
+        come back, and are archived, as 1e300: never a compass move, never the design nor a runner-up."""
         X = np.clip(np.atleast_2d(np.asarray(X, float)), self.space.lower, self.space.upper)
         with np.errstate(all="ignore"):
-            m = np.asarray((fn or self.fn)(X), float)
+            if below is None:
+                m = np.asarray(self.fn(X), float)
+            else:
+                m, exact = self.space.evaluate_below(X, below)
+                m = np.where(exact, np.asarray(m, float), np.inf)
+                self.bounded += int(np.sum(~np.asarray(exact)))
         m = np.where(np.isfinite(m), m, 1e300)
         self.X.append(X)
         self.m.append(m)
@@ -148,17 +158,17 @@ def _latin_hypercube(n: int, d: int, rng) -> np.ndarray:
     return u
 
 
-def _local_compass(f, x0, m0, lo, hi, free, width, budget, feasible=None, feasible_below=np.inf):
+def _local_compass(f, x0, m0, lo, hi, free, width, budget, bounded=False, feasible_below=np.inf):
     """Compass search from ``x0``: every free coordinate's +/- step in one batch; a step halves when none improves.
 
-    ``feasible`` (the space's ``evaluate_feasible``) scores the candidates once ``x`` is feasible (merit below
-    ``feasible_below``): a candidate it leaves unsimulated is infeasible, so it could not have been the move;
-    the search takes the same steps as on exact merits.
+    With ``bounded`` (the space has ``evaluate_below``) the candidates are scored against the merit of ``x`` once
+    it is feasible (below ``feasible_below``): a candidate whose merit is only known to be no better than ``x``'s
+    could not have been the move, so the search takes the same steps as on exact merits.
     """
     x, m = x0.copy(), m0
 
     def h(C):
-        return f(C, feasible if (feasible is not None and m < feasible_below) else None)
+        return f(C, m if (bounded and m < feasible_below) else None)
     step = 0.05 * width
     E = np.eye(len(lo))[free]
     used = 0
@@ -248,7 +258,8 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
                 idx.append(int(inside[np.argmin(m[inside])]))
         per = settings.local_evaluations // max(len(idx), 1)
         for i in idx:
-            _local_compass(f, X[i], float(m[i]), lo, hi, free, width, per, space.evaluate_feasible, feasible_below)
+            _local_compass(f, X[i], float(m[i]), lo, hi, free, width, per, space.evaluate_below is not None,
+                           feasible_below)
 
     gens = 0
     repeated = False
@@ -304,4 +315,5 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
     return EngineResult(x=X[i].copy(), merit=float(m[i]), evaluations=n_all, global_evaluations=n_global,
                         local_evaluations=n_local, generations=gens,
                         feasible_evaluations=int(np.sum(m < feasible_below)), wall_s=time.perf_counter() - t0,
-                        archive_best=best, screen_repeated=repeated, warm=warm_state, warm_evaluations=n_warm)
+                        archive_best=best, screen_repeated=repeated, warm=warm_state, warm_evaluations=n_warm,
+                        bounded_evaluations=f.bounded)

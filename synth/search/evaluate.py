@@ -127,7 +127,10 @@ class ModalResponse:
             return out
         mod = np.flatnonzero(self.modal)
         if mod.size:
-            out[mod] -= np.einsum("bj,bjf->bf", self.res[mod], 1.0 / (z[None, None, :] - self.lam[mod][:, :, None]))
+            part = np.zeros((mod.size, z.size), complex)
+            _modal_sum(np.ascontiguousarray(self.res[mod]), np.ascontiguousarray(self.lam[mod]),
+                       np.ascontiguousarray(z, complex), part)
+            out[mod] -= part
         rest = np.flatnonzero(~self.modal)
         if rest.size:
             out[rest] = self.at(np.repeat(rest, z.size), np.tile(z, rest.size)).reshape(rest.size, z.size)
@@ -152,6 +155,19 @@ class ModalResponse:
         return out
 
 
+@numba.njit(cache=True, parallel=True)
+def _modal_sum(res, lam, z, out):
+    """out[b, k] = sum_j res[b, j] / (z[k] - lam[b, j]): the residue sum of every controller at every point, fused
+    (numpy's broadcast form builds the (B, m, F) reciprocals first: seven times slower on the engine's batches)."""
+    for b in numba.prange(res.shape[0]):
+        for k in range(z.size):
+            s = 0j
+            zk = z[k]
+            for j in range(res.shape[1]):
+                s += res[b, j] / (zk - lam[b, j])
+            out[b, k] = s
+
+
 @dataclass(frozen=True)
 class Column:
     """One requirement instance of the table: where it is checked, its limit, and whether a proof excuses it."""
@@ -174,6 +190,9 @@ class BatchResult:
     feasible: np.ndarray
     columns: list = field(default_factory=list)
     values: np.ndarray | None = None  # (B, len(columns))
+    # (B,) bool: the merit is the exact one; False: only a lower bound known to be >= the ``below`` asked of evaluate
+    # (or, with ``skip_loop_infeasible``, infeasible and left unsimulated). None: every merit exact
+    exact: np.ndarray | None = None
 
     @property
     def merit(self) -> np.ndarray:
@@ -206,6 +225,18 @@ def _viol(value, limit, kind):
     return np.where(np.isfinite(v), v, UNDEFINED_VIOLATION)
 
 
+@dataclass(frozen=True)
+class _StepIndex:
+    """A scenario's step metrics in the table: ``columns[n]`` holds metric ``metrics[n]`` of step ``steps[n]`` on
+    plant ``plants[n]``; ``reached`` (M, W): the steps the objective counts."""
+
+    columns: np.ndarray
+    plants: np.ndarray
+    steps: np.ndarray
+    metrics: np.ndarray
+    reached: np.ndarray
+
+
 @dataclass
 class _Scenario:
     name: str
@@ -223,6 +254,7 @@ class _Scenario:
     lwin: tuple = ()                # load windows, samples relative to this run's start
     noise_std: float = 0.0
     rung: float | None = None  # an amplitude check: its multiple of the linear range (1: the linear rung)
+    prefix: bool = False  # the scenario's first samples only (BatchEvaluator._prefix_scenarios): values are bounds
 
 
 class BatchEvaluator:
@@ -298,6 +330,7 @@ class BatchEvaluator:
                                                problem.u_max) for p in self.plants])
         self._grids = {}
         self._plants_cache = {}
+        self._index_cache = {}  # table positions of the run requirements, the columns' limits (fixed per evaluator)
         self.columns = self._columns()
 
     def _grid(self, i: int):
@@ -342,7 +375,8 @@ class BatchEvaluator:
         return cols
 
     # ------------------------------------------------------------------
-    def evaluate(self, batch: ControllerBatch, table: bool = False, skip_loop_infeasible: bool = False) -> BatchResult:
+    def evaluate(self, batch: ControllerBatch, table: bool = False, skip_loop_infeasible: bool = False,
+                 below: float | None = None) -> BatchResult:
         """Objective, violation and feasibility of every controller of ``batch`` on every plant.
 
         With ``table`` the values of every requirement instance are kept (``BatchResult.values``).
@@ -350,16 +384,34 @@ class BatchEvaluator:
         crossover: none of them needs a run) on some plant is not simulated: its run requirements are undefined,
         so its merit is INFEASIBLE_BASE or more, as its exact merit is; for a search that holds a feasible point
         (the engine's local phase) the outcome is the same, at the cost of the runs of the feasible ones only.
+
+        With ``below`` (a feasible merit: a settling time, s, of a ``fastest_settling`` problem) a controller is
+        first run only until ``below`` after each scenario's last event (:meth:`_bounds`): on that prefix every run
+        requirement's value, and the objective, is a lower bound of the exact one, so a controller whose bounded
+        merit is ``below`` or more has an exact merit of ``below`` or more too, and is not run further. Only the
+        others run whole. ``BatchResult.exact`` says which merits are exact; a search that only needs to know
+        which candidates beat ``below`` (the engine's compass step) takes the same steps as on exact merits.
         """
         B = batch.size
         col_index = {(c.plant, c.scenario, c.step, c.name): k for k, c in enumerate(self.columns)}
         V = np.full((B, len(self.columns)), np.nan)
         excess = self._loop_columns(batch, V, col_index, table)
         run = np.arange(B)
-        if skip_loop_infeasible:
+        if below is not None and not below < INFEASIBLE_BASE:
+            raise ValueError(f"below must be a feasible merit (< {INFEASIBLE_BASE:g}), got {below!r}")
+        bounded = below is not None and self.bounds_runs()
+        if skip_loop_infeasible or bounded:
             loop_cols = [k for k, c in enumerate(self.columns) if c.scenario is None]
             run = np.flatnonzero(self._violation(V, excess, loop_cols) <= 0.0)
         settle, other = np.zeros((len(self.plants), B)), np.zeros((len(self.plants), B))
+        if bounded and run.size:
+            # the prefix runs: the controllers whose bounded merit reaches ``below`` keep it (a lower bound)
+            Vb, sb, ob = V[run].copy(), settle[:, run].copy(), other[:, run].copy()
+            self._run_columns(batch.take(run), Vb, col_index, sb, ob, self._prefix_scenarios(below))
+            lower = self._merit(Vb[None], {i: e[run] for i, e in excess.items()}, sb, ob)
+            keep = lower >= below
+            V[run[keep]], settle[:, run[keep]], other[:, run[keep]] = Vb[keep], sb[:, keep], ob[:, keep]
+            run = run[~keep]
         if run.size == B:
             self._run_columns(batch, V, col_index, settle, other)
         elif run.size:
@@ -367,10 +419,44 @@ class BatchEvaluator:
             self._run_columns(batch.take(run), Vr, col_index, sr, orr)
             V[run], settle[:, run], other[:, run] = Vr, sr, orr
         viol = self._violation(V, excess, range(len(self.columns)))
+        exact = None
+        if skip_loop_infeasible or bounded:
+            exact = np.zeros(B, bool)
+            exact[run] = True
+        return BatchResult(self._objective(settle, other), viol, viol <= 0.0, self.columns, V if table else None,
+                           exact)
+
+    def bounds_runs(self) -> bool:
+        """Whether :meth:`evaluate` bounds merits on prefix runs (``below``): for a ``fastest_settling`` problem (the
+        integral objectives are not bounded by a time)."""
+        return self.problem.objective == "fastest_settling"
+
+    def _objective(self, settle, other) -> np.ndarray:
         pr = self.problem
-        objective = (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
+        return (settle if pr.objective == "fastest_settling" else other).max(axis=0) \
             if pr.objective in ("fastest_settling", "effort", "load_iae") else other.sum(axis=0)
-        return BatchResult(objective, viol, viol <= 0.0, self.columns, V if table else None)
+
+    def _merit(self, V, excess, settle, other) -> np.ndarray:
+        """(B,): :attr:`BatchResult.merit` of a table ``V`` (shape (1, B, K)) and its objectives."""
+        viol = self._violation(V[0], excess, range(len(self.columns)))
+        return BatchResult(self._objective(settle, other), viol, viol <= 0.0).merit
+
+    def _prefix_scenarios(self, horizon_s: float) -> list:
+        """The scenarios cut ``horizon_s`` (s) and two samples after their last event, each marked as a prefix
+        (:class:`_Scenario` ``prefix``): their run requirements are then lower bounds of the exact ones (see
+        :meth:`_run_columns`)."""
+        out = []
+        extra = int(np.ceil(horizon_s / self.Ts)) + 2
+        for sc in self.scenarios:
+            last = max([int(k) for k in sc.k0] + [sc.first] + [w.k0 for w in sc.lwin])
+            N = min(sc.t.size, last + extra)
+            if N >= sc.t.size:
+                out.append(sc)
+                continue
+            out.append(replace(sc, r=sc.r[:, :N], d=sc.d[:, :N], w=sc.w[:, :N], t=sc.t[:N],
+                               k1=np.minimum(sc.k1, N), load=None if sc.load is None else sc.load[:, :N],
+                               lwin=tuple(replace(w, k1=min(w.k1, N)) for w in sc.lwin), prefix=True))
+        return out
 
     def _loop_columns(self, batch: ControllerBatch, V, col_index, table: bool) -> dict:
         """Fill ``V``'s loop requirements (every plant); returns how far |L| exceeds 1 above ``crossover_max`` per
@@ -407,22 +493,29 @@ class BatchEvaluator:
             V[:, col_index[(i, None, None, b.name)]] = np.where(stable, v, _UNSTABLE_VALUE[b.name])
         return excess
 
-    def _run_columns(self, batch: ControllerBatch, V, col_index, settle, other) -> None:
+    def _run_columns(self, batch: ControllerBatch, V, col_index, settle, other, scenarios=None) -> None:
         """Simulate every scenario (and amplitude check) of every plant and fill ``V``'s run requirements, the worst
-        settling ``settle`` (M, B) and the other objectives' ``other`` (M, B) in place."""
+        settling ``settle`` (M, B) and the other objectives' ``other`` (M, B) in place.
+
+        ``scenarios``: these instead of the evaluator's (:meth:`_prefix_scenarios`). On a prefix every value is a
+        lower bound of the whole run's: maxima, sums and counts over fewer samples; a step window the prefix cuts
+        that is outside its band at the last sample settles no sooner than that sample (the exact settling time is
+        then inf), and its rise time is bounded by 0; a load window's recovery likewise.
+        """
         pr = self.problem
         B, M = batch.size, len(self.plants)
         # (M, B): algebraic loop without a solution (none with dead time: the feedthrough acts on u_{k-N})
         ill = ((1.0 - batch.Dy[None, :] * self.PD[:, None]) <= 0) & (self.PN[:, None] == 0)
         loops = self._loops(batch)
         s_lin = None
-        for sc in self.scenarios:
+        for sc in (self.scenarios if scenarios is None else scenarios):
             if sc.rung is None:
                 y, u, uc = self._simulate(loops, sc)  # (M*B, N), plant-major
             else:
-                if s_lin is None:  # the source's linear run, once: every loop's linear range
+                if s_lin is None:  # the source's linear run, once: every loop's linear range (of the whole run)
                     inf = np.full(M * B, np.inf)
-                    s_lin = linear_range_scale(self._simulate(loops, sc, (-inf, inf))[2], pr.u_min, pr.u_max)
+                    whole = next(w for w in self.scenarios if w.name == sc.name) if sc.prefix else sc
+                    s_lin = linear_range_scale(self._simulate(loops, whole, (-inf, inf))[2], pr.u_min, pr.u_max)
                 scale = rung_scale(sc.rung, s_lin, np.repeat(self.reach, B))
                 y, u, uc = self._simulate(loops, sc, (pr.u_min / scale, pr.u_max / scale))
             finite = np.all(np.isfinite(y), axis=1) & ~ill.reshape(-1)
@@ -431,58 +524,96 @@ class BatchEvaluator:
                 nc = len(WINDOW_COLUMNS)
                 out = np.empty((M * B, sc.k0.size, nc))
                 window_metrics(sc.t, y, sc.k0, sc.k1, sc.start, sc.size, float(s.settling_band), out)
+                if sc.prefix:
+                    for j in np.flatnonzero(sc.k1 == sc.t.size):  # the windows the prefix cuts
+                        col = out[:, j]
+                        col[:, _COL["settling_time_s"]] = np.where(np.isinf(col[:, _COL["settling_time_s"]]),
+                                                                   sc.t[-1] - sc.t[sc.k0[j]],
+                                                                   col[:, _COL["settling_time_s"]])
+                        col[:, _COL["rise_time_s"]] = np.where(np.isinf(col[:, _COL["rise_time_s"]]), 0.0,
+                                                               col[:, _COL["rise_time_s"]])
                 out[~finite] = np.inf
                 out = out.reshape(M, B, sc.k0.size, nc)
-                for i, p in enumerate(self.plants):
-                    for j in range(sc.k0.size):
-                        for req in by_scope(STEP):
-                            k = col_index.get((i, sc.name, j, req.name))
-                            if k is not None:
-                                V[:, k] = out[i, :, j, _COL[req.metric]]
-                        if (sc.name, p.name, j) not in self.unreachable:
-                            settle[i] = np.maximum(settle[i], out[i, :, j, _COL["settling_time_s"]])
+                at = self._step_index(sc.name, sc.k0.size, col_index)
+                V[:, at.columns] = out[at.plants, :, at.steps, at.metrics].T
+                if at.reached.any():  # the worst settling of the steps in the objective, per plant
+                    ts = np.where(at.reached[:, None, :], out[:, :, :, _COL["settling_time_s"]], -np.inf)
+                    settle[:] = np.maximum(settle, np.max(ts, axis=2))
             fin = finite.reshape(M, B)
+            per_plant = {}  # name -> (M, B): the scenario's requirements of one value per plant and controller
             if s.tracking_error_max is not None:
                 te = np.max(np.abs(sc.r[:, sc.first:] - y[:, sc.first:]), axis=1).reshape(M, B)
-                for i in range(M):
-                    V[:, col_index[(i, sc.name, None, "tracking_error")]] = np.where(fin[i], te[i], np.inf)
+                per_plant["tracking_error"] = np.where(fin, te, np.inf)
             if s.commanded_voltage_max is not None:
                 cv = np.max(np.abs(uc), axis=1).reshape(M, B)
-                for i in range(M):
-                    V[:, col_index[(i, sc.name, None, "commanded_voltage")]] = np.where(fin[i], cv[i], np.inf)
+                per_plant["commanded_voltage"] = np.where(fin, cv, np.inf)
             if s.saturated_time_max is not None:
                 st = (np.sum(at_limit(u, pr.u_min, pr.u_max), axis=1) * self.Ts).reshape(M, B)
-                for i in range(M):
-                    V[:, col_index[(i, sc.name, None, "saturated_time")]] = np.where(fin[i], st[i], np.inf)
+                per_plant["saturated_time"] = np.where(fin, st, np.inf)
             rig = _rig_values(self, batch, sc, y, fin, M, B)
-            for name, val in rig.items():
-                for i in range(M):
-                    k = col_index.get((i, sc.name, None, name))
-                    if k is not None:
-                        V[:, k] = val[i]
+            for name, val in list(per_plant.items()) + list(rig.items()):
+                rows = [(i, col_index[(i, sc.name, None, name)]) for i in range(M)
+                        if (i, sc.name, None, name) in col_index]
+                if rows:
+                    i_, k_ = map(list, zip(*rows))
+                    V[:, k_] = val[i_].T
             if pr.objective == "load_iae":
                 if "load_iae_all" in rig:
                     other[:] = np.maximum(other, rig["load_iae_all"])
             elif pr.objective != "fastest_settling" and sc.rung is None:  # integral objectives: the spec's scenarios
                 other[:] = _accumulate(pr.objective, other, sc, y, u, finite, self.Ts, M, B)
 
+    def _step_index(self, scenario: str, steps: int, col_index) -> "_StepIndex":
+        """Where a scenario's step metrics go in the table (cached: the columns are fixed)."""
+        key = ("steps", scenario)
+        if key not in self._index_cache:
+            rows = [(col_index[(i, scenario, j, req.name)], i, j, _COL[req.metric])
+                    for i in range(len(self.plants)) for j in range(steps) for req in by_scope(STEP)
+                    if (i, scenario, j, req.name) in col_index]
+            k, i, j, c = (np.array(v, np.int64) for v in zip(*rows)) if rows else [np.zeros(0, np.int64)] * 4
+            reached = np.array([[(scenario, p.name, j) not in self.unreachable for j in range(steps)]
+                                for p in self.plants], bool).reshape(len(self.plants), steps)
+            self._index_cache[key] = _StepIndex(k, i, j, c, reached)
+        return self._index_cache[key]
+
     def _violation(self, V, excess, columns) -> np.ndarray:
-        """(B,): the total violation of ``columns`` (indices into the table) per controller (:func:`_viol`)."""
-        viol = np.zeros(V.shape[0])
-        for k in columns:
-            c = self.columns[k]
-            if c.excused:
-                continue
-            if c.name == "closed_loop_stable":
-                pm_ = V[:, k]
-                viol += np.where(pm_ < 1.0, 0.0, UNDEFINED_VIOLATION + np.minimum(np.nan_to_num(pm_ - 1.0, nan=10), 10.0))
-            elif c.name == "zero_steady_state_error":
-                viol += np.where(V[:, k] <= c.limit, 0.0, UNDEFINED_VIOLATION)
-            elif c.name == "crossover" and c.plant in excess:
-                viol += np.where(V[:, k] <= c.limit, 0.0, np.minimum(excess[c.plant], UNDEFINED_VIOLATION) + 1e-3)
-            else:
-                viol += _viol(V[:, k], c.limit, c.kind)
-        return viol
+        """(B,): the total violation of ``columns`` (indices into the table) per controller (:func:`_viol`).
+
+        Each column's term is computed for all columns at once; they are summed in column order (a cumulative sum:
+        the same additions as one column after another)."""
+        cols = np.asarray(list(columns), np.int64)
+        B = V.shape[0]
+        if not cols.size:
+            return np.zeros(B)
+        c = self._violation_terms()
+        lim, sgn = c["limit"][cols], c["sign"][cols]
+        X = V[:, cols]
+        with np.errstate(all="ignore"):
+            rel = sgn * (X - lim) / np.maximum(np.abs(lim), 1e-300)
+            T = np.log1p(np.maximum(rel, 0.0))
+        T = np.where(np.isfinite(T), T, UNDEFINED_VIOLATION)
+        for pos in np.flatnonzero(c["special"][cols]):
+            k = int(cols[pos])
+            col, x = self.columns[k], X[:, pos]
+            if col.name == "closed_loop_stable":
+                T[:, pos] = np.where(x < 1.0, 0.0, UNDEFINED_VIOLATION + np.minimum(np.nan_to_num(x - 1.0, nan=10), 10.0))
+            elif col.name == "zero_steady_state_error":
+                T[:, pos] = np.where(x <= col.limit, 0.0, UNDEFINED_VIOLATION)
+            elif col.plant in excess:  # the crossover: how far |L| exceeds 1 above its limit
+                T[:, pos] = np.where(x <= col.limit, 0.0, np.minimum(excess[col.plant], UNDEFINED_VIOLATION) + 1e-3)
+        T[:, c["excused"][cols]] = 0.0
+        return np.cumsum(T, axis=1)[:, -1] + 0.0
+
+    def _violation_terms(self) -> dict:
+        if "violation" not in self._index_cache:
+            cols = self.columns
+            self._index_cache["violation"] = {
+                "limit": np.array([c.limit for c in cols], float),
+                "sign": np.array([1.0 if c.kind == "max" else -1.0 for c in cols]),
+                "excused": np.array([c.excused for c in cols], bool),
+                "special": np.array([c.name in ("closed_loop_stable", "zero_steady_state_error", "crossover")
+                                     for c in cols], bool)}
+        return self._index_cache["violation"]
 
     def _loops(self, batch: ControllerBatch) -> tuple:
         """Stacked plant and controller arrays of every (plant, controller) loop: plant-major rows."""
@@ -532,6 +663,11 @@ def _rig_values(ev: "BatchEvaluator", batch: ControllerBatch, sc: _Scenario, y, 
     if sc.lwin:
         from ..analysis.load import load_metrics
         lm = load_metrics(sc.t, sc.r, y, sc.lwin, ev.Ts, s.recovery_band)
+        if sc.prefix:  # a window the prefix cuts, outside its band at the last sample: recovered no sooner than that
+            rec = lm["recovery_time_s"]
+            for j, w in enumerate(sc.lwin):
+                if w.k1 >= sc.t.size:
+                    rec[:, j] = np.where(np.isinf(rec[:, j]), sc.t[-1] - sc.t[w.k0], rec[:, j])
         bad = ~fin.reshape(-1)
         for name, key in (("peak_error", "peak_error"), ("iae", "iae"), ("recovery_time", "recovery_time_s")):
             w = np.max(lm[key], axis=1)

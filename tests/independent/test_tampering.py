@@ -176,19 +176,23 @@ def mpc_traj(tmp_path_factory) -> Path:
     return mpc_trajectories(str(spec), d / "traj", controllers=d / "ctl")
 
 
-def _mpc_fails(tmp_path: Path, cert: dict, traj: Path) -> str:
-    """The checker's findings on a tampered MPC certificate, against the spec copy without amplitude checks."""
+def _mpc_fails(tmp_path: Path, cert: dict, traj: Path, qp_budget: int | None = None) -> str:
+    """The checker's findings on a tampered MPC certificate, against the spec copy without amplitude checks.
+
+    ``qp_budget``: the checker's ``mpc_qp_budget``; 0 for an edit of the law's record (not of the law the runs
+    replay), where each QP sample is checked by the KKT-certified active set alone (a third of the time)."""
     spec = tmp_path / "spec" / f"{MPC}.yaml"
     spec.parent.mkdir(exist_ok=True)
     spec.write_bytes(_mpc_spec_text().encode())
-    return _fails(_write(tmp_path, MPC, cert), spec_path=spec, trajectory_dir=traj)
+    kw = {} if qp_budget is None else {"mpc_qp_budget": qp_budget}
+    return _fails(_write(tmp_path, MPC, cert), spec_path=spec, trajectory_dir=traj, **kw)
 
 
 def test_changed_mpc_rho_in_law(tmp_path, mpc_traj):
     cert = _mpc_with_law()
     law = cert["controller"]["law"]
     law["rho"] = law["rho"] * 10.0
-    msg = _mpc_fails(tmp_path, cert, mpc_traj)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     assert "law.rho vs controller.rho" in msg, msg
     assert "unconstrained linear equivalent" in msg, msg
 
@@ -212,7 +216,7 @@ def test_mpc_law_that_is_not_the_embedded_one(tmp_path, mpc_traj):
     del law["embedded"]
     law["solver"].update(polishing=True, adaptive_rho=True, adaptive_rho_interval=25)
     cert["controller"]["osqp_settings"] = dict(law["solver"])
-    msg = _mpc_fails(tmp_path, cert, mpc_traj)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     for needle in ("law.embedded.form is None", "law.solver.polishing is True", "law.solver.adaptive_rho is True",
                    "law.embedded.snap_V is None", "law.embedded.rho is missing"):
         assert needle in msg, msg
@@ -235,14 +239,14 @@ def test_mpc_osqp_rho_is_the_one_its_record_chooses(tmp_path, mpc_traj):
     other = min((e for e in rec["candidates"] if e["rho"] != rec["value"] and "qp_iterations_max" in e),
                 key=lambda e: (e["qp_iterations_max"], e.get("qp_iterations_total", 0)))["rho"]
     _set_osqp_rho(cert, other)
-    msg = _mpc_fails(tmp_path, cert, mpc_traj)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     assert "law.solver.rho vs the rho its record's rule chooses" in msg, msg
 
 
 def test_mpc_osqp_rho_must_be_positive(tmp_path, mpc_traj):
     cert = _mpc_with_law()
     _set_osqp_rho(cert, -cert["controller"]["law"]["solver"]["rho"])
-    msg = _mpc_fails(tmp_path, cert, mpc_traj)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     assert "law.solver.rho is -" in msg and "must be a positive number" in msg, msg
 
 
@@ -252,7 +256,7 @@ def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path, mpc_traj):
     rec = cert["controller"]["law"]["embedded"]["rho"]
     chosen = next(e for e in rec["candidates"] if e["rho"] == rec["value"])
     chosen["qp_iterations_max"] -= 25
-    msg = _mpc_fails(tmp_path, cert, mpc_traj)
+    msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     assert "the chosen rho's qp_iterations_max vs the scenarios'" in msg, msg
 
 

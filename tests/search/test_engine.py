@@ -89,3 +89,27 @@ def test_warm_points_that_lead_nowhere_fall_back_to_the_global_phase():
     assert res.warm == "fell back" and res.generations == cold.generations > 0
     assert np.allclose(res.x, [0.3, -0.2], atol=1e-3) and res.merit < 1e-5
     assert res.evaluations == res.global_evaluations + res.local_evaluations > res.warm_evaluations > 0
+
+
+def test_bounded_merits_leave_the_compass_steps_as_on_exact_merits():
+    """``evaluate_below``: a candidate whose merit is only known to be no better than the compass's point (a lower
+    bound at or above it) cannot be the move, so the search is the one on exact merits, point for point."""
+    seen = {"bounded": 0}
+
+    def below_fn(X, below):
+        m = _rastrigin_with_constraint(X)
+        known = m < below  # the others: a bound between ``below`` and the exact merit
+        seen["bounded"] += int(np.sum(~known))
+        return np.where(known, m, below + 0.5 * (m - below)), known
+
+    settings = EngineSettings(seed=3, population=16, generations=8, local_evaluations=300)
+    lo, hi = np.array([-5.0, -5.0]), np.array([5.0, 5.0])
+    plain = engine_search(SearchSpace(("a", "b"), lo, hi, _rastrigin_with_constraint), settings)
+    bounded = engine_search(SearchSpace(("a", "b"), lo, hi, _rastrigin_with_constraint, evaluate_below=below_fn),
+                            settings)
+    assert np.array_equal(bounded.x, plain.x) and bounded.merit == plain.merit
+    assert bounded.evaluations == plain.evaluations and bounded.local_evaluations == plain.local_evaluations
+    assert bounded.bounded_evaluations == seen["bounded"] > 0 and plain.bounded_evaluations == 0
+    # only exact merits reach the archive: the design and its runners-up
+    assert [m for m, _ in bounded.archive_best] == sorted(m for m, _ in bounded.archive_best)
+    assert all(m == _rastrigin_with_constraint(x[None, :])[0] for m, x in bounded.archive_best)

@@ -175,3 +175,55 @@ def test_skipping_the_runs_of_loop_infeasible_candidates_keeps_every_other_merit
     assert 0 < loop_ok.sum() < len(Kp)  # both kinds in the batch
     same_numbers(skipped.merit[loop_ok].tolist(), exact.merit[loop_ok].tolist())
     assert np.all(skipped.merit[~loop_ok] >= INFEASIBLE_BASE) and np.all(exact.merit[~loop_ok] >= INFEASIBLE_BASE)
+
+
+@pytest.fixture(scope="module")
+def robust_pid():
+    """ipmc2-position-robust's problem (five plants, a load, noise, amplitude checks) and PIDs around its lock."""
+    import json
+    p = load_problem("specs/ipmc2-position-robust.yaml")
+    k = json.load(open("controllers/ipmc2-position-robust.json"))["controller"]
+    rng = np.random.default_rng(11)
+    n = 24
+    f = np.exp(rng.normal(0.0, 0.08, (5, n)))
+    f[:, 0] = 1.0  # the lock's own PID first
+    batch = pid_batch(k["Kp"] * f[0], k["Ki"] * f[1], k["Kd"] * f[2], np.full(n, k["T"]), np.full(n, k["Ka"]), p.Ts,
+                      k["form"], k["b"] * f[3], k["c"], k["T_f"] * f[4])
+    return p, batch
+
+
+def test_prefix_runs_bound_every_run_requirement_from_below(robust_pid):
+    """Runs cut a time after their last event: every run requirement's value (all are maxima, sums, counts or times),
+    and the worst settling time, is at most the whole run's."""
+    problem, batch = robust_pid
+    ev = BatchEvaluator(problem)
+    exact = ev.evaluate(batch, table=True)
+    col_index = {(c.plant, c.scenario, c.step, c.name): k for k, c in enumerate(ev.columns)}
+    run = [k for k, c in enumerate(ev.columns) if c.scenario is not None]
+    assert {ev.columns[k].kind for k in run} == {"max"} and any(sc.rung for sc in ev.scenarios)
+    for horizon in (0.3, 1.0, 3.0):
+        V = np.full_like(exact.values, np.nan)
+        settle, other = np.zeros((len(ev.plants), batch.size)), np.zeros((len(ev.plants), batch.size))
+        cut = ev._prefix_scenarios(horizon)
+        assert any(sc.prefix for sc in cut)
+        ev._run_columns(batch, V, col_index, settle, other, cut)
+        assert np.all(V[:, run] <= exact.values[:, run])
+        assert np.all(settle.max(axis=0) <= exact.objective)
+    # the bound is tight once the prefix reaches past every settling: the lock's design settles in 1.40 s
+    assert np.isclose(settle.max(axis=0)[0], exact.objective[0], rtol=1e-12)
+
+
+def test_merits_bounded_below_a_threshold_are_exact_or_known_no_better(robust_pid, same_numbers):
+    """``evaluate(below=m)``: each merit is the exact one, or a lower bound that reaches m (then the exact merit does
+    too): what a compass step from a point of merit m needs."""
+    problem, batch = robust_pid
+    ev = BatchEvaluator(problem)
+    exact = ev.evaluate(batch)
+    below = float(exact.merit[0]) * 1.02  # the lock's merit and a little: some candidates beat it
+    res = ev.evaluate(batch, below=below)
+    assert 0 < res.exact.sum() < batch.size
+    same_numbers(res.merit[res.exact].tolist(), exact.merit[res.exact].tolist())
+    assert np.all(res.merit[~res.exact] >= below) and np.all(exact.merit[~res.exact] >= below)
+    assert np.all(res.exact[exact.merit < below])  # a candidate that beats ``below`` always runs whole
+    with pytest.raises(ValueError, match="feasible merit"):
+        ev.evaluate(batch, below=2e6)
