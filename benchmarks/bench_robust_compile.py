@@ -6,9 +6,8 @@ Per spec, :func:`synth.pipeline.compile_spec` with ``resolve`` (the spec designe
 included, then compared with its lock), on a copy of the locks, its report and figures written to a temporary
 directory: the median of REPS compiles in one
 warm process (numba's JIT caches loaded by a first compile of another spec), for this tree and, once per spec,
-for the tree of :data:`BASELINE` (the engine, the noise norm and the report's figures before the warm design-pool
-rounds, the unsimulated loop-infeasible candidates, the stacked peak refinement, the batched H2 norm and a panel
-per scenario), each in a process of its own. Each row also gives the design's
+for the tree of :data:`BASELINE` (the engine before the bounded compass steps, the fused grid responses and the
+tables' cached index arrays), each in a process of its own. Each row also gives the design's
 worst settling time, its verdict, its solve rounds and the yields of its sets, so a faster compile that designs
 worse shows.
 
@@ -28,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_robust_mpc import baseline_tree  # noqa: E402  (the benchmarks are scripts: their folder is not a package)
 
 ROOT = Path(__file__).resolve().parents[1]
-BASELINE = "302be4c"  # the commit before the warm pool rounds and the unsimulated loop-infeasible candidates
+BASELINE = "709d4bb"  # the commit before the bounded compass steps, the fused grid responses, the cached indices
 SPECS = tuple(f"ipmc{n}-{loop}-robust" for loop in ("position", "force") for n in (1, 2, 3))
 TARGET_S = 15.0
 
@@ -101,7 +100,7 @@ def section(res: dict) -> list:
              f"`compile_spec(..., resolve=True)` on a copy of the locks (a fresh design, every design-pool round, the report and its figures) in "
              f"one warm process, {res['cores']} cores (load average {res['load_before']:.1f} before, "
              f"{res['load_after']:.1f} after); median of {res['reps']} compiles; baseline: commit {res['baseline']} "
-             f"(before the warm pool rounds and the unsimulated loop-infeasible candidates), one compile. "
+             f"(before the bounded compass steps, the fused grid responses and the cached table indices), one compile. "
              f"Target <= {TARGET_S:g} s.", "",
              "| spec | family | compile (s) | baseline (s) | ratio | worst settling (s) | baseline's (s) | rounds | "
              "yields | meets the target |", "|---|---|---|---|---|---|---|---|---|---|"]

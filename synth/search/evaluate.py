@@ -389,8 +389,9 @@ class BatchEvaluator:
         first run only until ``below`` after each scenario's last event (:meth:`_bounds`): on that prefix every run
         requirement's value, and the objective, is a lower bound of the exact one, so a controller whose bounded
         merit is ``below`` or more has an exact merit of ``below`` or more too, and is not run further. Only the
-        others run whole. ``BatchResult.exact`` says which merits are exact; a search that only needs to know
-        which candidates beat ``below`` (the engine's compass step) takes the same steps as on exact merits.
+        others run whole (for any objective, a controller that misses a loop requirement is left unsimulated, as
+        with ``skip_loop_infeasible``). ``BatchResult.exact`` says which merits are exact; a search that only needs
+        to know which candidates beat ``below`` (the engine's compass step) takes the same steps as on exact merits.
         """
         B = batch.size
         col_index = {(c.plant, c.scenario, c.step, c.name): k for k, c in enumerate(self.columns)}
@@ -400,7 +401,8 @@ class BatchEvaluator:
         if below is not None and not below < INFEASIBLE_BASE:
             raise ValueError(f"below must be a feasible merit (< {INFEASIBLE_BASE:g}), got {below!r}")
         bounded = below is not None and self.bounds_runs()
-        if skip_loop_infeasible or bounded:
+        skip_loop_infeasible = skip_loop_infeasible or below is not None  # their merit is INFEASIBLE_BASE or more
+        if skip_loop_infeasible:
             loop_cols = [k for k, c in enumerate(self.columns) if c.scenario is None]
             run = np.flatnonzero(self._violation(V, excess, loop_cols) <= 0.0)
         settle, other = np.zeros((len(self.plants), B)), np.zeros((len(self.plants), B))
@@ -420,7 +422,7 @@ class BatchEvaluator:
             V[run], settle[:, run], other[:, run] = Vr, sr, orr
         viol = self._violation(V, excess, range(len(self.columns)))
         exact = None
-        if skip_loop_infeasible or bounded:
+        if skip_loop_infeasible:
             exact = np.zeros(B, bool)
             exact[run] = True
         return BatchResult(self._objective(settle, other), viol, viol <= 0.0, self.columns, V if table else None,
