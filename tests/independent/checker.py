@@ -3619,7 +3619,12 @@ def _margins_cross_check(cx: _Ctx, where: str, numL, denL, Ts: float, mg: dict) 
     ``remainder(angle L, 360) - 180`` to :data:`PC_PM_CONVENTION_TOL_DEG` (a different convention differs by
     180 deg, or by 2 PM when it flips the sign: tens of degrees; the tolerance allows for python-control
     evaluating L at its off-circle root, 2.0 deg on a time-constant member of ipmc2-position-robust whose
-    pole pair sits at the Nyquist frequency; the largest difference is in the stats, ``max_pm_deg``).
+    pole pair sits at the Nyquist frequency; the largest difference is in the stats, ``max_pm_deg``). Its discrete
+    'poly' method keeps a root z of |L|^2 = 1 while ||z| - 1| < eps**(1/degree) (0.17 on a degree-19 loop) and
+    takes the PM of L(z) there: on an MPC's feedback path that nearly cancels the plant's poles the 2.27 Hz
+    crossover of finger 3's -20 % gain corner comes out at |z| = 0.895, PM -1.7 deg against 71.9 deg on the
+    circle. So a PM off by more than the tolerance is read again by its 'frd' method (L on the unit circle); one
+    that agrees there is counted ``off_circle`` and noted, any other is a failure.
     Ours that python-control misses are noted only: each of ours is a bracketed root of log|L|.
     A valid one without a crossover of ours nearby is a near-tangency, not a miss, when |L| stays on
     one side of 1 over the whole 2e-2 neighbourhood (min and max of |L| there, refined; counted as
@@ -3645,6 +3650,7 @@ def _margins_cross_check(cx: _Ctx, where: str, numL, denL, Ts: float, mg: dict) 
         return complex(polyresp(numL, denL, np.exp(2j * math.pi * np.array([f_]) * Ts))[0])
     mine = [x["hz"] for x in mg["crossovers"]]
     matched = set()
+    frd = None
     for w, p_ in zip(np.atleast_1d(wgc), np.atleast_1d(pmv)):
         f_ = float(w) / (2 * math.pi)
         if not (1e-6 < f_ < nyq * (1 - 1e-9)):
@@ -3672,10 +3678,26 @@ def _margins_cross_check(cx: _Ctx, where: str, numL, denL, Ts: float, mg: dict) 
         matched.add(h)
         st["max_rel_hz"] = max(st["max_rel_hz"], abs(h - f_) / h)
         dpm = abs(_pm_deg(Lc) - float(p_))
-        st["max_pm_deg"] = max(st["max_pm_deg"], dpm)
+        if dpm <= PC_PM_CONVENTION_TOL_DEG:
+            st["max_pm_deg"] = max(st["max_pm_deg"], dpm)
         if dpm > PC_PM_CONVENTION_TOL_DEG:
+            # the discrete 'poly' method evaluates L at its root z of |L|^2 = 1, kept when ||z| - 1| is below
+            # eps**(1/deg) (~0.17 here), not at exp(j w Ts): on ill-conditioned loops its PM is of an off-circle
+            # point.  Its 'frd' method evaluates L on the unit circle: the convention is checked against that.
+            if frd is None:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    _, fpm, _, _, fwgc, _ = control.stability_margins(L, returnall=True, method="frd")
+                frd = list(zip(np.atleast_1d(fwgc) / (2 * math.pi), np.atleast_1d(fpm)))
+            alt = [q for h_, q in frd if abs(h_ - f_) <= 2e-2 * f_]
+            if alt and abs(_pm_deg(Lc) - float(alt[0])) <= PC_PM_CONVENTION_TOL_DEG:
+                st["off_circle"] = st.get("off_circle", 0) + 1
+                cx.report.notes.append(f"{where}: python-control's poly PM {float(p_):.6g} deg at {f_:.6g} Hz is of an "
+                                       f"off-circle root; its frd method gives {float(alt[0]):.6g} deg there")
+                continue
+            st["max_pm_deg"] = max(st["max_pm_deg"], dpm)
             cx.fail(where, f"python-control PM at {f_:.6g} Hz vs remainder(angle L, 360) - 180 there", _pm_deg(Lc),
-                    float(p_), f"convention check, tol {PC_PM_CONVENTION_TOL_DEG:g} deg")
+                    float(p_), f"convention check, tol {PC_PM_CONVENTION_TOL_DEG:g} deg", label="python-control")
     for h in mine:
         if 1e-6 < h < nyq * (1 - 1e-9) and h not in matched:
             st["missed_by_pc"] += 1
