@@ -10,6 +10,7 @@ controller:
   form: zoh                  # eq. (6-1): Kc (Kp + Ki Ts/(z-1) + Kd (z-1)/(T (z - e^(-Ts/T))))
   derivative_filter: {min: 1 ms, max: 1 s}   # T of (5-3)/(6-1), searched (the dissertation fixes 10 ms)
   anti_windup: auto          # back-calculation; the saturated-mode factor 1 - Ts Ka Ki is searched in [0, 0.98]
+  engine: {restarts: 2}      # two differential-evolution runs: one (seed 0) settles in a basin 16 % slower
 actuator: {min: -3 V, max: 3 V}
 requirements:
   overshoot_max: 20 %
