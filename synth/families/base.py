@@ -287,7 +287,8 @@ def engine_report(res, settings, box: SearchBox, x, merit, problem, **extra) -> 
             "evaluations": res.evaluations, "global_evaluations": res.global_evaluations,
             "local_evaluations": res.local_evaluations, "generations": res.generations,
             "feasible_evaluations": res.feasible_evaluations, "members": len(problem.members),
-            **({"bounded_evaluations": res.bounded_evaluations} if res.bounded_evaluations else {}),
+            **({"bounded_evaluations": res.bounded_evaluations, "rescored_evaluations": res.rescored_evaluations}
+               if res.bounded_evaluations else {}),
             "settings": {"seed": settings.seed, "population": settings.population, "generations": settings.generations,
                          "local_evaluations": settings.local_evaluations, "local_starts": settings.local_starts,
                          **({"loop_first": True} if settings.loop_first else {})},

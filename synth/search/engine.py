@@ -109,6 +109,7 @@ class EngineResult:
     #                          "fell back": it did not, and the global phase ran as without them; None: no warm points
     warm_evaluations: int = 0  # whole-run evaluations of the warm points and their local phase (part of the local ones)
     bounded_evaluations: int = 0  # local evaluations decided without whole runs (SearchSpace.evaluate_below)
+    rescored_evaluations: int = 0  # of those, evaluated exactly afterwards: they ranked among the best distinct points
 
 
 class _Counted:
@@ -119,26 +120,58 @@ class _Counted:
         self.fn = fn
         self.X: list = []
         self.m: list = []
-        self.bounded = 0  # evaluations whose merit was only bounded (kept out of the archive)
+        self.exact: list = []
+        self.bounded = 0   # evaluations whose merit was only bounded
+        self.rescored = 0  # of those, evaluated exactly afterwards because they ranked among the best distinct points
 
     def __call__(self, X: np.ndarray, below=None) -> np.ndarray:
         """Merits of the points ``X``; with ``below`` (a feasible merit) those only known to be ``below`` or more
-        come back, and are archived, as 1e300: never a compass move, never the design nor a runner-up."""
+        may come back as lower bounds (never a compass move; archived as such, see :meth:`best`)."""
         X = np.clip(np.atleast_2d(np.asarray(X, float)), self.space.lower, self.space.upper)
         with np.errstate(all="ignore"):
             if below is None:
-                m = np.asarray(self.fn(X), float)
+                m, exact = np.asarray(self.fn(X), float), np.ones(len(X), bool)
             else:
                 m, exact = self.space.evaluate_below(X, below)
-                m = np.where(exact, np.asarray(m, float), np.inf)
-                self.bounded += int(np.sum(~np.asarray(exact)))
+                m, exact = np.asarray(m, float), np.asarray(exact, bool)
+                self.bounded += int(np.sum(~exact))
         m = np.where(np.isfinite(m), m, 1e300)
         self.X.append(X)
         self.m.append(m)
+        self.exact.append(exact)
         return m
 
     def arrays(self):
+        """Every point and merit (exact ones; the bounded ones of :meth:`best`'s picks made exact)."""
         return np.concatenate(self.X), np.concatenate(self.m)
+
+    def best(self, k: int, scale) -> list:
+        """Indices into :meth:`arrays` of the ``k`` best distinct points by exact merit, best first.
+
+        A point picked on its lower bound is evaluated exactly and the pick repeated: a bound is at most the exact
+        merit, so a point passed over on its bound is passed over on its exact merit too, and the picks are those of
+        a search that scored every point exactly.
+        """
+        while True:
+            X, m = self.arrays()
+            exact = np.concatenate(self.exact)
+            idx = _distinct_best(X, m, k, scale)
+            redo = [j for j in idx if not exact[j]]
+            if not redo:
+                return idx
+            with np.errstate(all="ignore"):
+                mr = np.asarray(self.fn(X[redo]), float)
+            self.rescored += len(redo)
+            # write back into the per-call arrays
+            starts = np.cumsum([0] + [len(a) for a in self.m])
+            for j, v in zip(redo, np.where(np.isfinite(mr), mr, 1e300)):
+                c = int(np.searchsorted(starts, j, side="right") - 1)
+                self.m[c][j - starts[c]] = v
+                self.exact[c][j - starts[c]] = True
+
+    def known_feasible(self, feasible_below: float) -> int:
+        """Evaluations whose exact merit is feasible (a bounded one is counted only once made exact)."""
+        return int(sum(np.sum(e & (m < feasible_below)) for m, e in zip(self.m, self.exact)))
 
 
 def _distinct_best(X, m, k, scale):
@@ -250,8 +283,8 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
         # a compass search from each of the best distinct points (whole runs), and from the best of each sub-box
         if not (d and settings.local_evaluations > 0):
             return
+        idx = f.best(settings.local_starts, width)
         X, m = f.arrays()
-        idx = _distinct_best(X, m, settings.local_starts, width)
         for plo, phi in space.parts:
             inside = np.flatnonzero(np.all((X >= np.asarray(plo)) & (X <= np.asarray(phi)), axis=1))
             if inside.size and not any(np.all((X[j] >= plo) & (X[j] <= phi)) for j in idx):
@@ -271,7 +304,7 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
         f(np.asarray(warm, float).reshape(-1, lo.size))
         local_phase()
         n_warm = sum(len(m) for m in f.m)
-        warm_used = float(np.min(f.arrays()[1])) < feasible_below
+        warm_used = f.known_feasible(feasible_below) > 0
         warm_state = "used" if warm_used else "fell back"
     if d == 0:
         f(x_fixed[None, :])
@@ -300,9 +333,10 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
         local_phase()
     if not f.X:
         f(x_fixed[None, :])
+    picks = f.best(8, width)  # the design first: the best exact merit (a bounded one is at least the compass's)
     X, m = f.arrays()
-    i = int(np.argmin(m))
-    best = [(float(m[j]), X[j].copy()) for j in _distinct_best(X, m, 8, width)]
+    i = picks[0]
+    best = [(float(m[j]), X[j].copy()) for j in picks]
     n_exact = len(m)
     if warm_used:  # the warm points and their local phase: every evaluation a whole run
         n_all, n_local = n_exact, n_exact
@@ -314,6 +348,6 @@ def engine_search(space: SearchSpace, settings: EngineSettings = EngineSettings(
         n_all, n_local = n_screened + n_exact, n_exact
     return EngineResult(x=X[i].copy(), merit=float(m[i]), evaluations=n_all, global_evaluations=n_global,
                         local_evaluations=n_local, generations=gens,
-                        feasible_evaluations=int(np.sum(m < feasible_below)), wall_s=time.perf_counter() - t0,
+                        feasible_evaluations=f.known_feasible(feasible_below), wall_s=time.perf_counter() - t0,
                         archive_best=best, screen_repeated=repeated, warm=warm_state, warm_evaluations=n_warm,
-                        bounded_evaluations=f.bounded)
+                        bounded_evaluations=f.bounded, rescored_evaluations=f.rescored)

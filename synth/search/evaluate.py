@@ -155,7 +155,7 @@ class ModalResponse:
         return out
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _modal_sum(res, lam, z, out):
     """out[b, k] = sum_j res[b, j] / (z[k] - lam[b, j]): the residue sum of every controller at every point, fused
     (numpy's broadcast form builds the (B, m, F) reciprocals first: seven times slower on the engine's batches)."""
@@ -190,8 +190,8 @@ class BatchResult:
     feasible: np.ndarray
     columns: list = field(default_factory=list)
     values: np.ndarray | None = None  # (B, len(columns))
-    # (B,) bool: the merit is the exact one; False: only a lower bound known to be >= the ``below`` asked of evaluate
-    # (or, with ``skip_loop_infeasible``, infeasible and left unsimulated). None: every merit exact
+    # (B,) bool: the merit is the exact one; False: with the ``below`` asked of evaluate, a lower bound that is
+    # ``below`` or more; with ``skip_loop_infeasible`` alone, infeasible and left unsimulated. None: every merit exact
     exact: np.ndarray | None = None
 
     @property
@@ -390,7 +390,7 @@ class BatchEvaluator:
         requirement's value, and the objective, is a lower bound of the exact one, so a controller whose bounded
         merit is ``below`` or more has an exact merit of ``below`` or more too, and is not run further. Only the
         others run whole (for any objective, a controller that misses a loop requirement is left unsimulated, as
-        with ``skip_loop_infeasible``). ``BatchResult.exact`` says which merits are exact; a search that only needs
+        with ``skip_loop_infeasible``, its violation that of its loop requirements: a lower bound too). ``BatchResult.exact`` says which merits are exact; a search that only needs
         to know which candidates beat ``below`` (the engine's compass step) takes the same steps as on exact merits.
         """
         B = batch.size
@@ -402,9 +402,11 @@ class BatchEvaluator:
             raise ValueError(f"below must be a feasible merit (< {INFEASIBLE_BASE:g}), got {below!r}")
         bounded = below is not None and self.bounds_runs()
         skip_loop_infeasible = skip_loop_infeasible or below is not None  # their merit is INFEASIBLE_BASE or more
+        loop_viol = None
         if skip_loop_infeasible:
             loop_cols = [k for k, c in enumerate(self.columns) if c.scenario is None]
-            run = np.flatnonzero(self._violation(V, excess, loop_cols) <= 0.0)
+            loop_viol = self._violation(V, excess, loop_cols)
+            run = np.flatnonzero(loop_viol <= 0.0)
         settle, other = np.zeros((len(self.plants), B)), np.zeros((len(self.plants), B))
         if bounded and run.size:
             # the prefix runs: the controllers whose bounded merit reaches ``below`` keep it (a lower bound)
@@ -425,6 +427,9 @@ class BatchEvaluator:
         if skip_loop_infeasible:
             exact = np.zeros(B, bool)
             exact[run] = True
+        if below is not None:  # an unsimulated loop-infeasible controller: its loop violation bounds the whole one
+            unsimulated = loop_viol > 0.0
+            viol[unsimulated] = loop_viol[unsimulated]
         return BatchResult(self._objective(settle, other), viol, viol <= 0.0, self.columns, V if table else None,
                            exact)
 

@@ -3685,11 +3685,16 @@ def _margins_cross_check(cx: _Ctx, where: str, numL, denL, Ts: float, mg: dict) 
             # eps**(1/deg) (~0.17 here), not at exp(j w Ts): on ill-conditioned loops its PM is of an off-circle
             # point.  Its 'frd' method evaluates L on the unit circle: the convention is checked against that.
             if frd is None:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    _, fpm, _, _, fwgc, _ = control.stability_margins(L, returnall=True, method="frd")
-                frd = list(zip(np.atleast_1d(fwgc) / (2 * math.pi), np.atleast_1d(fpm)))
-            alt = [q for h_, q in frd if abs(h_ - f_) <= 2e-2 * f_]
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        _, fpm, _, _, fwgc, _ = control.stability_margins(L, returnall=True, method="frd")
+                    frd = list(zip(np.atleast_1d(fwgc) / (2 * math.pi), np.atleast_1d(fpm)))
+                except Exception as exc:  # pragma: no cover - reported, and the poly PM is then held as it is
+                    cx.report.notes.append(f"{where}: control.stability_margins(method='frd') failed: {exc}")
+                    frd = []
+            alt = sorted(((abs(h_ - f_), q) for h_, q in frd if abs(h_ - f_) <= 2e-2 * f_), key=lambda t: t[0])
+            alt = [q for _, q in alt]  # the nearest of its crossovers first
             if alt and abs(_pm_deg(Lc) - float(alt[0])) <= PC_PM_CONVENTION_TOL_DEG:
                 st["off_circle"] = st.get("off_circle", 0) + 1
                 cx.report.notes.append(f"{where}: python-control's poly PM {float(p_):.6g} deg at {f_:.6g} Hz is of an "

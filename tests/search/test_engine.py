@@ -98,9 +98,9 @@ def test_bounded_merits_leave_the_compass_steps_as_on_exact_merits():
 
     def below_fn(X, below):
         m = _rastrigin_with_constraint(X)
-        known = m < below  # the others: a bound between ``below`` and the exact merit
+        known = m < below  # the others: the weakest bound, ``below`` itself (they then rank with the best)
         seen["bounded"] += int(np.sum(~known))
-        return np.where(known, m, below + 0.5 * (m - below)), known
+        return np.where(known, m, below), known
 
     settings = EngineSettings(seed=3, population=16, generations=8, local_evaluations=300)
     lo, hi = np.array([-5.0, -5.0]), np.array([5.0, 5.0])
@@ -110,6 +110,9 @@ def test_bounded_merits_leave_the_compass_steps_as_on_exact_merits():
     assert np.array_equal(bounded.x, plain.x) and bounded.merit == plain.merit
     assert bounded.evaluations == plain.evaluations and bounded.local_evaluations == plain.local_evaluations
     assert bounded.bounded_evaluations == seen["bounded"] > 0 and plain.bounded_evaluations == 0
-    # only exact merits reach the archive: the design and its runners-up
-    assert [m for m, _ in bounded.archive_best] == sorted(m for m, _ in bounded.archive_best)
-    assert all(m == _rastrigin_with_constraint(x[None, :])[0] for m, x in bounded.archive_best)
+    # the design's runners-up (a design-pool round's warm start, a family's alternatives) are those of exact merits:
+    # a bounded point picked on its bound is scored exactly and the pick repeated
+    assert [m for m, _ in bounded.archive_best] == [m for m, _ in plain.archive_best]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(bounded.archive_best, plain.archive_best))
+    assert 0 < bounded.rescored_evaluations < bounded.bounded_evaluations
+    assert bounded.feasible_evaluations <= plain.feasible_evaluations  # a bounded point is known feasible once rescored

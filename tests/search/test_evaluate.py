@@ -225,5 +225,11 @@ def test_merits_bounded_below_a_threshold_are_exact_or_known_no_better(robust_pi
     same_numbers(res.merit[res.exact].tolist(), exact.merit[res.exact].tolist())
     assert np.all(res.merit[~res.exact] >= below) and np.all(exact.merit[~res.exact] >= below)
     assert np.all(res.exact[exact.merit < below])  # a candidate that beats ``below`` always runs whole
+    # one that misses a loop requirement is not run at all: its merit counts its loop violation, a lower bound too
+    table = ev.evaluate(batch, table=True)
+    loop = [k for k, c in enumerate(table.columns) if c.scenario is None]
+    missed = ~np.all(table.relative_slack()[:, loop] >= 0, axis=1)
+    assert missed.any() and not res.exact[missed].any()
+    assert np.all(res.merit[missed] <= exact.merit[missed]) and np.all(res.merit[missed] >= 1e6)
     with pytest.raises(ValueError, match="feasible merit"):
         ev.evaluate(batch, below=2e6)
