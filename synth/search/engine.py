@@ -21,8 +21,12 @@ The engine then
    when nothing improves), which suits a merit that is piecewise (STEPSPECS interpolation
    indices, crossovers that appear) and whose best points sit where several requirements are
    active at once (measured: it ended within 1 % of a long run more often than CMA-ES did);
-   once it holds a feasible point, candidates that miss a loop requirement are not simulated
-   either (they cannot be the move: the steps taken are those of exact merits);
+   once it holds a feasible point of merit m, it asks the space for merits bounded against m
+   (``SearchSpace.evaluate_below``): candidates that miss a loop requirement are not simulated,
+   and the others run whole only when their runs cut m after each scenario's last event leave
+   them a chance to beat m (a candidate known to be no better than m cannot be the move: the
+   steps taken are those of exact merits, and :meth:`_Counted.best` scores exactly any bounded
+   candidate that ranks among the best distinct points, so the runners-up are exact too);
 3. returns the best candidate, the archive's statistics and every setting, for the family to
    verify exactly and certify.
 
@@ -142,7 +146,8 @@ class _Counted:
         return m
 
     def arrays(self):
-        """Every point and merit (exact ones; the bounded ones of :meth:`best`'s picks made exact)."""
+        """Every point and its merit: the exact one, or a lower bound where the compass needed no more (see
+        :meth:`best`, which makes its picks exact)."""
         return np.concatenate(self.X), np.concatenate(self.m)
 
     def best(self, k: int, scale) -> list:
