@@ -171,7 +171,8 @@ def step_metrics(t, y, yss: float | None = None, band_pct: float = 2.0, target: 
     if yss == 0:
         raise ValueError("the final value yss must be nonzero")
     tgt = yss if target is None else target
-    sse = float((tgt - y[-1]) / tgt * 100.0) if tgt != 0 else float("nan")
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's error is inf (or nan), not a warning
+        sse = float((tgt - y[-1]) / tgt * 100.0) if tgt != 0 else float("nan")
     os_, tr, ts, tp, peak, us = _core(t, y, float(yss), float(band_pct))
     return StepMetrics(overshoot_pct=float(os_), rise_time_s=float(tr), settling_time_s=float(ts),
                        peak_time_s=float(tp), peak=float(peak), final_value=float(y[-1]),
