@@ -54,3 +54,15 @@ def test_pre_step_sample_allows_interpolating_a_feedthrough_jump():
     y = np.array([0.0, 0.2, 0.5, 0.95, 1.0, 1.0])
     m = step_metrics(t, y, yss=1.0, band_pct=5)
     assert m.rise_time_s == pytest.approx((0.1 + 0.4 / 0.45 * 0.1) - (-0.1 + 0.5 * 0.1))
+
+
+def test_a_diverged_run_has_an_infinite_steady_state_error_and_no_warning():
+    """A run that blows up (a member the design cannot hold) reports its error as inf, without numpy's overflow
+    warning reaching the user's terminal."""
+    import warnings
+    t = np.arange(6) * 0.1
+    y = np.array([0.0, 1.0, 1e100, 1e300, 1.7e308, 1.79e308])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = step_metrics(t, y, yss=1.0, target=1e-3)
+    assert m.steady_state_error_pct == -math.inf

@@ -192,7 +192,7 @@ def robust_pid():
     return p, batch
 
 
-def test_prefix_runs_bound_every_run_requirement_from_below(robust_pid):
+def test_prefix_runs_bound_every_run_requirement_from_below(robust_pid, same_numbers):
     """Runs cut a time after their last event: every run requirement's value (all are maxima, sums, counts or times),
     and the worst settling time, is at most the whole run's."""
     problem, batch = robust_pid
@@ -210,7 +210,7 @@ def test_prefix_runs_bound_every_run_requirement_from_below(robust_pid):
         assert np.all(V[:, run] <= exact.values[:, run])
         assert np.all(settle.max(axis=0) <= exact.objective)
     # the bound is tight once the prefix reaches past every settling: the lock's design settles in 1.40 s
-    assert np.isclose(settle.max(axis=0)[0], exact.objective[0], rtol=1e-12)
+    same_numbers(float(settle.max(axis=0)[0]), float(exact.objective[0]))
 
 
 def test_merits_bounded_below_a_threshold_are_exact_or_known_no_better(robust_pid, same_numbers):
