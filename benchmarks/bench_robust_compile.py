@@ -29,6 +29,9 @@ from bench_robust_mpc import baseline_tree  # noqa: E402  (the benchmarks are sc
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "709d4bb"  # the commit before the bounded compass steps, the fused grid responses, the cached indices
 SPECS = tuple(f"ipmc{n}-{loop}-robust" for loop in ("position", "force") for n in (1, 2, 3))
+# finger 3's position MPC on the same requirements and sets: measured beside the six (it has no baseline, the
+# baseline tree lacks the spec), to show what its QPs cost; the target is the six's
+EXTRA = ("ipmc3-position-mpc-robust",)
 TARGET_S = 15.0
 
 # Run inside the measured tree (its own synth on sys.path, its own specs and plants): compiles each spec REPS
@@ -78,17 +81,17 @@ def _compile_times(tree: Path, specs, reps: int) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def run(reps: int = 3, baseline: bool = True, specs=SPECS) -> dict:
+def run(reps: int = 3, baseline: bool = True, specs=SPECS, extra=EXTRA) -> dict:
     """Per spec: this tree's compile times (s, ``reps`` of them, and their median) and design, and the baseline's
-    (one compile)."""
+    (one compile); the ``extra`` specs in this tree only."""
     out = {"reps": reps, "load_before": os.getloadavg()[0], "cores": os.cpu_count(), "baseline": BASELINE,
-           "specs": {}}
-    now = _compile_times(ROOT, specs, reps)
+           "specs": {}, "extra": list(extra)}
+    now = _compile_times(ROOT, tuple(specs) + tuple(extra), reps)
     base = {}
     if baseline:
         with tempfile.TemporaryDirectory() as tmp:
             base = _compile_times(baseline_tree(Path(tmp), BASELINE), specs, 1)
-    for spec in specs:
+    for spec in tuple(specs) + tuple(extra):
         out["specs"][spec] = {"now": now[spec], "baseline": base.get(spec)}
     out["load_after"] = os.getloadavg()[0]
     return out
@@ -106,6 +109,11 @@ def section(res: dict) -> list:
              "yields | meets the target |", "|---|---|---|---|---|---|---|---|---|---|"]
     for spec, r in res["specs"].items():
         n, b = r["now"], r["baseline"]
+        if spec in res.get("extra", ()):
+            lines.append(f"| {spec} (beside the six) | {n['family']} | {n['median_s']:.1f} | - | - | "
+                         f"{n['worst_settling_s']:.4g} | - | {len(n['rounds'])} | {', '.join(n['yields'])} | "
+                         f"{'yes' if n['median_s'] <= TARGET_S else 'no'} (not one of the six) |")
+            continue
         ratio = f"{n['median_s'] / b['median_s']:.2f}" if b else "-"
         lines.append(f"| {spec} | {n['family']} | {n['median_s']:.1f} | {b['median_s']:.1f} | {ratio} | "
                      f"{n['worst_settling_s']:.4g} | {b['worst_settling_s']:.4g} | {len(n['rounds'])} | "

@@ -11,7 +11,7 @@ the same exact verifier as the committed design, searched by the family's engine
 larger budget and other seeds. A ratio above 1 is then the optimizer's gap, not a difference between
 two implementations of the loop.
 
-Per spec (default: the six ``ipmc{1,2,3}-{position,force}-robust``):
+Per spec (default: the six ``ipmc{1,2,3}-{position,force}-robust`` and ``ipmc3-position-mpc-robust``):
 
 * the design problem the committed lock was solved on (:func:`design_problem`): the spec's problem,
   its design members (nominal, the corners of the gain and time-constant sets), the design-pool
@@ -55,7 +55,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-ROBUST_SPECS = tuple(f"ipmc{i}-{q}-robust" for q in ("position", "force") for i in (1, 2, 3))
+ROBUST_SPECS = tuple(f"ipmc{i}-{q}-robust" for q in ("position", "force") for i in (1, 2, 3)) + (
+    "ipmc3-position-mpc-robust",)  # finger 3's position MPC on the same requirements and sets
 BUDGET = {"population": 96, "generations": 120, "local_evaluations": 1600, "local_starts": 6, "restarts": None,
           "seeds": (1, 2)}
 TARGET = 1.02

@@ -3,8 +3,9 @@
 # then worst settling); tests/test_gripper.py checks these names against the ranking.
 description: >-
   The pick-and-place of gripper-pick-and-place.yaml with the best-ranked design of each finger's
-  position and force loop: the -robust PIDs, designed for the finger as it drifts (gain, time
-  constants, printed digits), with one sample of computation delay in both loops.
+  position and force loop: the -robust designs (finger 1's position LQR, finger 3's position MPC,
+  PIDs in the other loops), designed for the finger as it drifts (gain, time constants, printed
+  digits), with one sample of computation delay in both loops.
 kind: gripper-sequence
 fingers:   # per finger: its two models, and the spec of each loop whose committed controller it runs
   - name: finger1
@@ -19,12 +20,14 @@ fingers:   # per finger: its two models, and the spec of each loop whose committ
     object_at: 0.20 mm
   - name: finger3
     plants: {position: ipmc3-position, force: ipmc3-force}
-    position_spec: specs/ipmc3-position-robust.yaml
+    position_spec: specs/ipmc3-position-mpc-robust.yaml
     force_spec: specs/ipmc3-force-robust.yaml
     object_at: 0.15 mm
 actuator: {min: -3 V, max: 3 V}
 phases:
   approach_at: 2 s       # position regulated to zero before (the dissertation initialises for 18-20 s)
+  approach_ramp: 1 s      # on a step, finger 3's position MPC meets the object at its 3 V limit, where no force can be
+  #                        added (u_at_contact_V 3.0); on this ramp every finger touches at 0.86-1.3 V
   approach_to: 0.25 mm   # commanded 50-100 um beyond the object surfaces, so each tip reaches its object
   touch_force: 100 uN    # force reference from the moment of contact (Fig. 6-10, t = 18 s)
   grasp_at: 12 s

@@ -248,9 +248,14 @@ def compile(spec: SpecFile | str | Path, out_dir: str | Path | None = None,  # n
                          list(outcome.messages), outcome.lock, where)
 
 
-def verify_spec(spec: str | Path, controllers_dir: str | Path | None = None) -> VerifyResult:
+def verify_spec(spec: str | Path, controllers_dir: str | Path | None = None, members: str = "simulated"
+                ) -> VerifyResult:
     """The checks of ``synth verify`` for one spec: its committed lock (``controllers_dir/<stem>.json``, by default
-    the ``controllers/`` folder of the spec's project root) re-verified without re-solving."""
+    the ``controllers/`` folder of the spec's project root) re-verified without re-solving.
+
+    ``members`` ``"recorded"`` checks the uncertainty sets' recorded member summaries instead of
+    verifying every member again (``synth verify --recorded-members``; see
+    :func:`synth.lock.check_certificate`)."""
     spec = Path(spec)
     if controllers_dir is None:
         root = find_root(spec.parent)
@@ -259,10 +264,10 @@ def verify_spec(spec: str | Path, controllers_dir: str | Path | None = None) -> 
     if not lock.is_file():
         return VerifyResult(False, [f"no certificate {lock}: run 'synth compile {spec}' and commit it"], None, None,
                             None)
-    return _verify(load_problem(spec), read_certificate(lock), lock)
+    return _verify(load_problem(spec), read_certificate(lock), lock, members)
 
 
-def verify_certificate(path: str | Path, spec: str | Path | None = None) -> VerifyResult:
+def verify_certificate(path: str | Path, spec: str | Path | None = None, members: str = "simulated") -> VerifyResult:
     """The checks of ``synth verify`` on a lock file: hashes, the controller re-verified, the proofs, the verdict.
 
     Parameters
@@ -272,6 +277,9 @@ def verify_certificate(path: str | Path, spec: str | Path | None = None) -> Veri
     spec : path, optional
         Its spec; by default the one the certificate names, relative to the certificate's
         project root (the directory above ``controllers/`` holding ``pyproject.toml``).
+    members : {"simulated", "recorded"}
+        Verify the uncertainty sets' members again, or check their recorded summaries (see
+        :func:`synth.lock.check_certificate`).
     """
     path = Path(path)
     cert = read_certificate(path)
@@ -280,11 +288,11 @@ def verify_certificate(path: str | Path, spec: str | Path | None = None) -> Veri
         spec = root / cert["spec"]
     if not Path(spec).is_file():
         raise InputError(f"{path}: its spec {spec} does not exist (give spec=...)")
-    return _verify(load_problem(spec), cert, path)
+    return _verify(load_problem(spec), cert, path, members)
 
 
-def _verify(problem: DesignProblem, cert: dict, lock: Path) -> VerifyResult:
-    res = check_certificate(problem, cert)
+def _verify(problem: DesignProblem, cert: dict, lock: Path, members: str = "simulated") -> VerifyResult:
+    res = check_certificate(problem, cert, members=members, timed=False)  # no step times are read here
     msgs = [m.replace(f"{cert.get('spec', 'the certificate')} was locked", f"{lock} was written") for m in res.messages]
     res.messages = msgs
     return VerifyResult(res.ok, msgs, cert.get("verdict"), validate_certificate(cert, str(lock)), _controller_of(cert),

@@ -579,7 +579,7 @@ def cmd_verify(args) -> int:
     results = []
     for spec in args.specs:
         try:
-            res = verify_spec(spec, args.controllers)
+            res = verify_spec(spec, args.controllers, "recorded" if args.recorded_members else "simulated")
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             worst = 2
@@ -589,6 +589,9 @@ def cmd_verify(args) -> int:
         print(f"{spec}: {'OK' if res.ok else 'FAILED'}")
         for m in res.messages:
             print(f"  {m}")
+        if res.check is not None and res.check.members == "recorded":
+            print("  uncertainty members: their recorded summaries checked (drawn again, counts and bounds derived "
+                  "again), not simulated again")
         ver = res.check.verification if res.check is not None else None
         if args.out and ver is not None:
             out = Path(args.out) / Path(spec).stem
@@ -704,6 +707,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="directory of the lock certificates (default: controllers/ of each spec's project root)")
     a.add_argument("--junit", help="write JUnit XML: one test suite per spec, one test case per requirement")
     a.add_argument("--out", help="also write each re-simulated scenario as OUT/<spec>/<scenario>.csv (t,r,y,u,u_cmd)")
+    a.add_argument("--recorded-members", action="store_true",
+                   help="check the uncertainty sets' recorded member summaries (drawn again from the seed, the pass "
+                        "counts, bounds and worst members derived again) instead of simulating every member again; "
+                        "the design and its design members are verified again either way")
     a.set_defaults(fn=cmd_verify)
     a = sub.add_parser("export", help="write the committed, re-verified controller of each spec as C (PID, LQR, MPC)")
     a.add_argument("specs", nargs="+")

@@ -31,7 +31,7 @@ from .errors import InputError
 from .jsonio import to_plain
 from .problem import DesignProblem
 from .spec.load import load_problem
-from .verify.montecarlo import verify_uncertainty
+from .verify.montecarlo import recorded_uncertainty, verify_uncertainty
 from .verify.verifier import Verification, objective_value, verify
 
 __all__ = ["LockCheck", "LockDecision", "check_certificate", "stale_reasons", "check_locked", "verify_locked", "read_lock",
@@ -53,6 +53,7 @@ class LockCheck:
     certificate: dict | None = None
     why: list = field(default_factory=list)  # the verdict's reasons for the re-verified design
     uncertainty: list = field(default_factory=list)  # the uncertainty sets' reports, recomputed
+    members: str = "simulated"  # how the sets' members were checked: "simulated" again, or their "recorded" summaries
 
 
 def stale_reasons(problem: DesignProblem, cert: dict) -> list:
@@ -90,7 +91,7 @@ def stale_reasons(problem: DesignProblem, cert: dict) -> list:
 
 
 def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | None = None,
-                      uncertainty: list | None = None) -> LockCheck:
+                      uncertainty: list | None = None, members: str = "simulated", timed: bool = True) -> LockCheck:
     """Re-check certificate ``cert`` against ``problem`` (pure: no files).
 
     The controller is rebuilt from the certificate and verified again (``ver``, when given,
@@ -100,7 +101,21 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
     counts of the uncertainty sets exactly. An MPC certificate whose law is not the embedded OSQP law
     (:func:`synth.families.mpc.embedded_law_problems`: a lock written before the law was OSQP's generated
     code) is refused before anything is re-simulated.
+
+    ``members`` says how the uncertainty sets' members are checked: ``"simulated"`` (each verified
+    again, the Monte-Carlo of :func:`synth.verify.montecarlo.verify_uncertainty`) or ``"recorded"``
+    (their recorded summaries: drawn again from the seed, their models' DC gains and unreachable
+    levels, every derived number of the report and a gain set's interval, but not their simulations;
+    :func:`synth.verify.montecarlo.recorded_uncertainty`). The design and its design members are verified
+    again either way. ``uncertainty``, when given, is the simulated reports already computed.
+
+    ``timed`` False runs an MPC's scenarios in its compiled loop (the same law to rounding, about ten
+    times faster, no per-sample step times; :func:`synth.verify.verifier.verify`): what ``synth
+    verify`` needs, where nothing reads step times. A compile and a C export keep the timed runs: the
+    build reports the step times, and the export replays the law sample by sample.
     """
+    if members not in ("simulated", "recorded"):
+        raise ValueError(f"members must be 'simulated' or 'recorded', not {members!r}")
     msgs = stale_reasons(problem, cert)
     if msgs:
         return LockCheck(False, msgs, None, cert)
@@ -109,13 +124,20 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
         return LockCheck(False, [f"design-pool member {n} that joined synthesis is not in the spec's pool: recompile"
                                  for n in missing[:3]], None, cert)
     design = design_from_certificate(cert, problem)
-    ver = verify(problem, design) if ver is None else ver
+    ver = verify(problem, design, timed=timed) if ver is None else ver
     cache = {e["key"]: e for e in cert.get("verification", {}).get("physical_limit", {}).get("entries", [])}
     failed = failed_settling(ver)
     proofs = reachability_proofs(problem) + (settling_proofs(problem, step_bounds(problem, cache, only=failed))
                                              if failed else [])
     apply_proofs(problem, ver, proofs)
-    unc = (verify_uncertainty(problem, design) if problem.uncertainty else []) if uncertainty is None else uncertainty
+    if uncertainty is not None:
+        unc = uncertainty
+    elif members == "recorded" and problem.uncertainty:
+        unc, problems = recorded_uncertainty(problem, design, cert["verification"].get("uncertainty") or [],
+                                             VERIFY_REL_TOL)
+        msgs += problems
+    else:
+        unc = verify_uncertainty(problem, design) if problem.uncertainty else []
     v, why = verdict(problem, ver, proofs, all(u["passed"] for u in unc))
     if v != cert.get("verdict"):
         msgs.append(f"verdict is {v} now, certificate says {cert.get('verdict')}")
@@ -140,7 +162,7 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
             msgs += _gain_interval_changes(rep, u0)
-    return LockCheck(not msgs, msgs, ver, cert, why, unc)
+    return LockCheck(not msgs, msgs, ver, cert, why, unc, members if problem.uncertainty else "simulated")
 
 
 def with_joined_pool(problem: DesignProblem, cert: dict) -> tuple:
@@ -187,21 +209,33 @@ def same_value(recorded: float, value: float, limit: float) -> bool:
     return abs(recorded - value) <= tol
 
 
-def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> LockCheck:
-    """Re-check the committed certificate ``controllers_dir/<stem>.json`` of a spec (see :func:`check_certificate`)."""
+def check_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers",
+                 members: str = "simulated", timed: bool = True) -> LockCheck:
+    """Re-check the committed certificate ``controllers_dir/<stem>.json`` of a spec (see :func:`check_certificate`,
+    and there for ``members`` and ``timed``)."""
     spec_path = Path(spec_path)
     lock = Path(controllers_dir) / f"{spec_path.stem}.json"
     if not lock.is_file():
         return LockCheck(False, [f"no certificate {lock}: run 'synth compile {spec_path}' and commit it"])
     cert = read_certificate(lock)
-    res = check_certificate(load_problem(spec_path), cert)
+    res = check_certificate(load_problem(spec_path), cert, members=members, timed=timed)
     res.messages = [m.replace(f"{cert.get('spec', 'the certificate')} was locked", f"{lock} was written")
                     for m in res.messages]
     return res
 
 
-def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers") -> tuple[bool, list]:
-    """Re-check the checked-in certificate of a spec (see :func:`check_locked`).
+def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controllers",
+                  members: str = "simulated") -> tuple[bool, list]:
+    """Re-check the checked-in certificate of a spec, as ``synth verify`` does (:func:`check_locked`, an MPC's
+    scenarios in its compiled loop).
+
+    Parameters
+    ----------
+    spec_path : path
+    controllers_dir : path
+    members : {"simulated", "recorded"}
+        Verify the uncertainty sets' members again, or check their recorded summaries (see
+        :func:`check_certificate`).
 
     Returns
     -------
@@ -209,7 +243,7 @@ def verify_locked(spec_path: str | Path, controllers_dir: str | Path = "controll
     messages : list of str
         Why it failed (hash mismatch, requirement no longer met, values that moved).
     """
-    res = check_locked(spec_path, controllers_dir)
+    res = check_locked(spec_path, controllers_dir, members, timed=False)
     return res.ok, res.messages
 
 

@@ -183,3 +183,19 @@ def test_verify_junit_has_one_case_per_requirement_and_fails_what_moved(capsys, 
     broken = suites["specs/ipmc3-position-lqr.yaml"]
     assert int(broken.get("failures")) >= 1
     assert any(tc.get("name") == "lock" and tc.find("failure") is not None for tc in broken)
+
+
+def test_verify_recorded_members_checks_the_sets_record_without_their_simulations(capsys, tmp_path):
+    ctl = tmp_path / "controllers"
+    ctl.mkdir()
+    lock = json.loads(open("controllers/ipmc3-force-robust.json").read())
+    (ctl / "ipmc3-force-robust.json").write_text(json.dumps(lock))
+    assert main(["verify", "specs/ipmc3-force-robust.yaml", "--controllers", str(ctl), "--recorded-members"]) == 0
+    out = capsys.readouterr().out
+    assert "OK" in out and "recorded summaries checked" in out
+    m = lock["verification"]["uncertainty"][1]["members"][4]
+    m["den"][1] *= 1.0001  # another member than the seed draws
+    (ctl / "ipmc3-force-robust.json").write_text(json.dumps(lock))
+    assert main(["verify", "specs/ipmc3-force-robust.yaml", "--controllers", str(ctl), "--recorded-members"]) == 1
+    out = capsys.readouterr().out
+    assert f"time-constant-20pct: member {m['member']}'s recorded den is not the model the spec's seed draws" in out

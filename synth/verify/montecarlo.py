@@ -17,6 +17,7 @@ does not depend on where a chunk ran.
 """
 from __future__ import annotations
 
+import json
 import math
 import uuid
 
@@ -24,11 +25,12 @@ import numpy as np
 
 from ..families import controller_entry, design_from_entry
 from ..families.base import Design
+from ..jsonio import number, to_plain
 from ..problem import DesignProblem, unreachable_levels
 from ..requirements import BY_NAME
 
 __all__ = ["clopper_pearson_lower", "member_summary", "verify_members", "verify_member_sets", "uncertainty_report",
-           "verify_uncertainty", "failure_breakdown", "gain_set_proof"]
+           "verify_uncertainty", "recorded_uncertainty", "failure_breakdown", "gain_set_proof"]
 
 CHUNK = 100  # members per task: large enough to amortise shipping the problem, small enough to spread
 CHUNKS_PER_WORKER = 4  # on a pool: tasks per worker, so that a chunk of slow (saturating) members does not run alone
@@ -268,6 +270,19 @@ def controller_part(problem: DesignProblem, design: Design) -> dict:
     return {"controller": controller_entry(problem, design), "method": design.method}
 
 
+def _set_report(problem: DesignProblem, design: Design, us, members: list) -> dict:
+    """The report of uncertainty set ``us`` from its members' summaries: the pass fraction and its bound, the
+    design pool's record and, for a gain set, the interval of gain factors proven stable."""
+    rep = uncertainty_report(us.label, us.of, us.config, members)
+    if us.pool:
+        pooled = {m.name for m in us.pool}
+        rep["design_pool"] = {"size": len(us.pool),
+                              "joined_synthesis": [m.name for m in problem.design_members if m.name in pooled]}
+    if us.config.perturb == "gain" and us.base is not None:
+        rep["gain_interval"] = gain_set_proof(us.base, design, float(us.config.amount) / 100.0)
+    return rep
+
+
 def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, log=lambda s: None) -> list:
     """Monte-Carlo report of every uncertainty set of ``problem`` for ``design``.
 
@@ -279,15 +294,102 @@ def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, lo
     part = controller_part(problem, design)
     out = []
     for us in problem.uncertainty:
-        members = verify_members(problem, part, us.members, executor)
-        rep = uncertainty_report(us.label, us.of, us.config, members)
-        if us.pool:
-            pooled = {m.name for m in us.pool}
-            rep["design_pool"] = {"size": len(us.pool),
-                                  "joined_synthesis": [m.name for m in problem.design_members if m.name in pooled]}
-        if us.config.perturb == "gain" and us.base is not None:
-            rep["gain_interval"] = gain_set_proof(us.base, design, float(us.config.amount) / 100.0)
+        rep = _set_report(problem, design, us, verify_members(problem, part, us.members, executor))
         log(f"  uncertainty {us.label}: {rep['passed_members']}/{rep['samples']} members pass "
             f"(lower bound {rep['fraction_lower_bound']:.3f} at {rep['confidence']:g})")
         out.append(rep)
     return out
+
+
+def recorded_uncertainty(problem: DesignProblem, design: Design, recorded: list, rel_tol: float) -> tuple:
+    """The uncertainty reports re-derived from the member summaries a certificate records, without simulating them.
+
+    What is checked here is everything about a set but its members' simulations: the members drawn
+    again from the spec's seed must be the recorded ones (names, and coefficients within ``rel_tol``
+    of the largest), each member's DC gain and unreachable levels are recomputed from its model, and
+    the report (pass count, fraction, Clopper-Pearson bound, worst member, failure breakdown, design
+    pool, a gain set's proven interval) is derived again from the recorded summaries, so a caller
+    comparing it with the record finds any edit of a derived number. Whether each recorded member
+    verdict is what the member's simulation gives is what :func:`verify_uncertainty` checks; this is
+    the check for a lock whose Monte-Carlo is too slow to repeat on every test run (an MPC's, whose
+    saturated samples each solve a QP).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    design : Design
+        The controller the certificate describes (for a gain set's interval).
+    recorded : list of dict
+        The certificate's ``verification.uncertainty`` entries.
+    rel_tol : float
+        Largest difference of a member coefficient from the one drawn again, relative to the member's largest
+        coefficient magnitude.
+
+    Returns
+    -------
+    reports : list of dict
+        Per set of the spec, in order, the report derived from its recorded members (a set the
+        certificate lacks, or whose recorded members are not the drawn ones, is left out and named in
+        ``problems``).
+    problems : list of str
+        Every disagreement between a recorded member and the one drawn again.
+    """
+    from ..plant.uncertainty import member_dc_gain
+    by_name = {u.get("name"): u for u in recorded}
+    out, msgs = [], []
+    for us in problem.uncertainty:
+        u0 = by_name.get(us.label)
+        if u0 is None:
+            msgs.append(f"uncertainty set {us.label} is not in the certificate: recompile")
+            continue
+        mem = [_read_member(m) for m in u0.get("members") or []]
+        names = [m["member"] for m in mem]
+        drawn = [p.name for p in us.members]
+        if names != drawn:
+            msgs.append(f"uncertainty {us.label}: the recorded members are not those the spec's seed draws "
+                        f"({len(names)} recorded, {len(drawn)} drawn; first difference at "
+                        f"{next((i for i, (a, b) in enumerate(zip(names, drawn)) if a != b), min(len(names), len(drawn)))})")
+            continue
+        for m, p in zip(mem, us.members):
+            for what, got, want in (("num", m["num"], p.num), ("den", m["den"], p.den)):
+                got, want = np.asarray(got, float), np.asarray(want, float)
+                scale = max(float(np.max(np.abs(want))) if want.size else 0.0, 1e-300)
+                if got.shape != want.shape or not np.all(np.abs(got - want) <= rel_tol * scale):
+                    msgs.append(f"uncertainty {us.label}: member {p.name}'s recorded {what} is not the model the "
+                                "spec's seed draws")
+            dc = member_dc_gain(p)
+            if not (dc == m["dc_gain"] or abs(dc - m["dc_gain"]) <= rel_tol * max(abs(dc), 1e-300)):
+                msgs.append(f"uncertainty {us.label}: member {p.name}'s dc_gain {m['dc_gain']:.6g} is not its "
+                            f"model's {dc:.6g}")
+            if m.get("unreachable_levels", []) != _unreachable(problem, p):
+                msgs.append(f"uncertainty {us.label}: member {p.name}'s unreachable levels "
+                            f"{m.get('unreachable_levels')} are not its model's {_unreachable(problem, p)}")
+        rep = _set_report(problem, design, us, mem)
+        # the bound is scipy's beta quantile: a number, compared within rel_tol; the rest is copied or counted
+        close = lambda a, b: abs(a - b) <= rel_tol * max(abs(a), abs(b))  # noqa: E731
+        if not close(rep["fraction_lower_bound"], number(u0.get("fraction_lower_bound"))):
+            msgs.append(f"uncertainty {us.label}: the recorded fraction_lower_bound {u0.get('fraction_lower_bound')} "
+                        f"is not the bound of its members' count ({rep['fraction_lower_bound']:.9g})")
+        for key in ("fraction", "dc_gain_range", "worst_member", "breakdown", "passed", "design_pool"):
+            if _plain(rep.get(key)) != _plain(u0.get(key)):
+                msgs.append(f"uncertainty {us.label}: the recorded {key} is not what its members give")
+        rq, rq0 = rep.get("requirement"), u0.get("requirement")
+        if (rq is None) != (rq0 is None) or rq is not None and (
+                _plain(dict(rq, value=None)) != _plain(dict(rq0, value=None))
+                or not close(rq["value"], number(rq0.get("value")))):
+            msgs.append(f"uncertainty {us.label}: the recorded requirement is not what its members give")
+        out.append(rep)
+    return out, msgs
+
+
+def _plain(x) -> str:
+    return json.dumps(to_plain(x), sort_keys=True)
+
+
+def _read_member(m: dict) -> dict:
+    """A recorded member summary with its certificate numbers (``"inf"``, ``"-inf"``) read back as floats."""
+    m = dict(m)
+    for key in ("dc_gain", "worst_relative_slack"):
+        m[key] = number(m.get(key))
+    m["failed"] = [dict(f, value=number(f.get("value")), limit=number(f.get("limit"))) for f in m.get("failed") or []]
+    return m

@@ -1601,10 +1601,11 @@ class MPCLaw:
 
     def violation(self, U: np.ndarray, u_prev: float) -> float:
         """Largest bound violation of a plan, V (<= 0: feasible)."""
-        v = max(float(np.max(U)) - self.umax, self.umin - float(np.min(U)))
+        # ndarray methods, not np.max/np.min: the same values without numpy's dispatch, at every sample of a replay
+        v = max(float(U.max()) - self.umax, self.umin - float(U.min()))
         if self.slew is not None:
             dU = np.diff(np.concatenate([[u_prev], U]))
-            v = max(v, float(np.max(np.abs(dU))) - self.slew * self.Ts)
+            v = max(v, float(np.abs(dU).max()) - self.slew * self.Ts)
         return v
 
     def rounding_tolerance(self, x0, s: float, u_prev: float) -> float:
@@ -1800,6 +1801,9 @@ class MPCLaw:
 # ----------------------------------------------------------------------------------------------
 # trajectories written by synth (for MPC replay)
 # ----------------------------------------------------------------------------------------------
+_CSV_CACHE: dict = {}  # the last CSVs read, by (path, size, mtime): each MPC scenario's CSV is read twice in a row
+
+
 def read_csv(path) -> dict:
     """Read a synth trajectory CSV.
 
@@ -1813,22 +1817,26 @@ def read_csv(path) -> dict:
     dict
         Column name -> list of float, and ``digits``: the most significant digits any y or u value
         carries, i.e. the precision of the format synth wrote (``%.10g`` -> 10, ``%.17g`` -> 17,
-        which round-trips doubles).
+        which round-trips doubles). The caller must not change the lists (a re-read of an unchanged
+        file returns the same ones).
     """
-    cols: dict = {}
-    digits = 1
+    st = os.stat(path)
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    if key in _CSV_CACHE:
+        return _CSV_CACHE[key]
     with open(path, newline="") as fh:
         rd = csv.reader(fh)
         head = next(rd)
-        for h in head:
-            cols[h] = []
-        for row in rd:
-            for h, v in zip(head, row):
-                cols[h].append(float(v))
-                if h in ("y", "u"):
-                    mant = v.lstrip("+-").lower().split("e")[0].replace(".", "").lstrip("0").rstrip("0")
-                    digits = max(digits, len(mant))
+        rows = list(rd)
+    cols: dict = {h: [float(r[i]) for r in rows if i < len(r)] for i, h in enumerate(head)}
+
+    def sig(v: str) -> int:  # significant digits of one printed number
+        return len(v.lstrip("+-").lower().split("e")[0].replace(".", "").lstrip("0").rstrip("0"))
+    digits = max([1] + [sig(r[i]) for i, h in enumerate(head) if h in ("y", "u") for r in rows if i < len(r)])
     cols["digits"] = digits
+    if len(_CSV_CACHE) >= 4:
+        _CSV_CACHE.pop(next(iter(_CSV_CACHE)))
+    _CSV_CACHE[key] = cols
     return cols
 
 
@@ -4634,116 +4642,147 @@ def _replay(cx: _Ctx, nm: str, sc: ScenarioSpec, law: MPCLaw, ys, us, fallback: 
     :meth:`MPCLaw.osqp_tolerance` where a bound is (nearly) active, plus the CSV rounding propagated
     through the observer and the law (l1 norms of the replay's impulse responses times the rounding
     of y and u).
+
+    The observer runs on synth's y and applied u, so its estimates, the unconstrained plans, their bound
+    violations and rounding tolerances do not depend on the replay's own u: they are computed for every
+    sample first (the observer's recursion, then the law's affine map as one matrix product). The QP and
+    the near-bound samples are then solved in sample order (the active set warm-started from the previous
+    sample's plan), and every sample's u compared at once.
     """
     n = law.n
+    N = sc.N
     # CSV rounding propagated: ulp * (|h_y|_1 max|y| + |h_u|_1 max|u| + max|u|)
     hy, hu = _replay_l1(law)
     ymax = max(abs(v) for v in ys) if ys else 0.0
     umax_abs = max(abs(v) for v in us) if us else 0.0
     tol_csv = ulp * (hy * ymax + hu * umax_abs + umax_abs) * 2.0
-    xa = np.zeros(n + 1)
-    u_prev = 0.0
-    n_fail = 0
-    worst = (0.0, 0.0, -1)
     stats.setdefault("budget_used", 0)
-    plan_guess = None
-    for k in range(sc.N):
-        ym = ys[k] + sc.noise[k]
-        xf = law.filter(xa, ym)
-        x0, s = xf[:n], sc.r[k] - xf[n]
-        U = law.unconstrained(x0, s, u_prev)
-        viol = law.violation(U, u_prev)
-        tol = law.rounding_tolerance(x0, s, u_prev) + tol_csv
-        if viol > 1e-12:
-            Ua = law.qp_active_set(x0, s, u_prev, plan_guess if plan_guess is not None else np.clip(U, law.umin,
-                                                                                                      law.umax))
-            stats["qp_seen"] = stats.get("qp_seen", 0) + 1
-            # reference: the exact active-set solution (certified by its KKT conditions: the unique
-            # minimiser); CLARABEL at every QP sample of the first scenario where a bound is active (up
-            # to the budget), then at every 10th, as an independent cross-check of it, and as the
-            # reference wherever the active set finds no KKT point
-            full = stats.get("clarabel_every_sample_of") in (None, nm) and stats["budget_used"] < qp_budget
-            use_cl = full or Ua is None or stats["qp_seen"] % 10 == 0
-            if full:
-                stats["clarabel_every_sample_of"] = nm
-            # CLARABEL stops at 1e-12 gap/feasibility: its own error is bounded like OSQP's with
-            # eps_abs = eps_rel = 1e-10 (100 x its tolerances, for cvxpy's rescaling)
-            cl_tol = None
-            if use_cl:
-                Uc = law.qp_clarabel(x0, s, u_prev)
-                stats["budget_used"] += 1
-                stats["clarabel"] += 1
-                cl_tol = law.osqp_tolerance(Uc, x0, s, u_prev, {"eps_abs": 1e-10, "eps_rel": 1e-10})
-                if Ua is not None:
-                    # self-test of the active set: each solution's distance to the unique minimiser is
-                    # bounded by its own residual (MPCLaw.error_bound, a proof, no solver tolerance trusted)
-                    dac = abs(float(Ua[0] - Uc[0]))
-                    gap, rgap = law.optimality_gap(Ua, x0, s, u_prev)
-                    eb = law.distance_bound(Ua, Uc, x0, s, u_prev)
-                    stats["max_as_vs_clarabel"] = max(stats["max_as_vs_clarabel"], dac)
-                    stats["max_selftest_bound"] = max(stats.get("max_selftest_bound", 0.0), eb)
-                    stats["max_selftest_ratio"] = max(stats.get("max_selftest_ratio", 0.0), dac / eb if eb > 0 else
-                                                      (0.0 if dac == 0 else math.inf))
-                    stats["max_as_vs_clarabel_over_cl_tol"] = max(stats.get("max_as_vs_clarabel_over_cl_tol", 0.0),
-                                                                  dac / cl_tol if cl_tol > 0 else math.inf)
-                    if gap > rgap:
-                        cx.problem(nm, f"checker self-test at sample {k}: the active-set solution's Frank-Wolfe gap "
-                                       f"{gap:.3g} exceeds its rounding {rgap:.3g}: it is not the QP's minimiser")
-                    if dac > eb:
-                        cx.problem(nm, f"checker self-test at sample {k}: active-set and CLARABEL u_0 differ by "
-                                       f"{dac:.3g} V > {eb:.3g} V, the bound their objective values prove")
-                    elif dac > cl_tol:
-                        # CLARABEL's termination tolerances apply to cvxpy's equilibrated conic form and
-                        # prove no bound on u_0; the estimate cl_tol is information (the replay against
-                        # synth's OSQP, ~1e-12 V, is the tight cross-check of the active-set solutions)
-                        stats["clarabel_beyond_estimate"] = stats.get("clarabel_beyond_estimate", 0) + 1
-                        if stats["clarabel_beyond_estimate"] == 1:
-                            cx.report.notes.append(
-                                f"{nm} sample {k}: CLARABEL's u_0 is {dac:.3g} V from the KKT-certified active-set "
-                                f"solution, beyond the estimate {cl_tol:.3g} V of its accuracy (within the proven "
-                                f"{eb:.3g} V)")
-            if Ua is not None:
-                stats["active_set"] += 1
-                U = Ua
-            else:
-                U = Uc
-                tol += cl_tol
-            tol += law.osqp_tolerance(U, x0, s, u_prev, settings)
-            plan_guess = U
-        elif viol > -1e-6:
+    ym = np.asarray(ys, float)[:N] + np.asarray(sc.noise, float)[:N]
+    ua = np.asarray(us, float)[:N]
+    XF = np.empty((N, n + 1))
+    xa = np.zeros(n + 1)
+    for k in range(N):  # the observer on synth's measurements and applied voltages (law.filter, law.advance)
+        xf = law.filter(xa, ym[k])
+        XF[k] = xf
+        xa = law.advance(xf, ua[k])
+    X0 = XF[:, :n]
+    S = np.asarray(sc.r, float)[:N] - XF[:, n]
+    UP = np.concatenate([[0.0], ua[:-1]])  # u_prev: the previous applied voltage (0 at rest)
+    U_all = X0 @ law.Kx.T + S[:, None] * law.Ks[None, :] + UP[:, None] * law.Kp[None, :]
+    viol = np.maximum(U_all.max(axis=1) - law.umax, law.umin - U_all.min(axis=1))
+    if law.slew is not None:
+        dU = np.diff(np.concatenate([UP[:, None], U_all], axis=1), axis=1)
+        viol = np.maximum(viol, np.abs(dU).max(axis=1) - law.slew * law.Ts)
+    mag = np.abs(X0) @ law.Kx_abs[0] + law.Ks_abs[0] * np.abs(S) + law.Kp_abs[0] * np.abs(UP)
+    tol = 1e-12 + 100.0 * min(law.cond, 1e12) * 2.2e-16 * np.maximum(mag, 1.0) + tol_csv
+    u0 = U_all[:, 0].copy()
+    plan = None  # the previous sample's plan (the active set's warm start)
+    for k in np.flatnonzero(viol > -1e-6):
+        x0, s_, u_prev = X0[k], float(S[k]), float(UP[k])
+        U = U_all[k]
+        if k == 0 or plan is None or plan[0] != k - 1:
+            prev = U_all[k - 1] if k else None
+        else:
+            prev = plan[1]
+        if viol[k] > 1e-12:
+            U, extra = _replay_qp(cx, nm, law, x0, s_, u_prev, U, prev, settings, qp_budget, stats, int(k))
+            tol[k] += extra
+        else:
             # feasible but close to a bound: OSQP may have been called by synth with a differently
             # rounded plan; the QP's solution is then U itself, up to OSQP's tolerance
-            tol += law.osqp_tolerance(U, x0, s, u_prev, settings)
-            plan_guess = U
-        else:
-            plan_guess = U
-        uk = min(max(float(U[0]), law.umin), law.umax)
-        if k not in fallback:
-            du = abs(uk - us[k])
-            if viol > 1e-12:
-                stats["qp_du_gt_1e-9"] = stats.get("qp_du_gt_1e-9", 0) + (du > 1e-9)
-                stats["qp_max_du"] = max(stats.get("qp_max_du", 0.0), du)
-            else:
-                stats["free_max_du"] = max(stats.get("free_max_du", 0.0), du)
-            stats["max_du"] = max(stats["max_du"], du)
-            stats["max_tol"] = max(stats["max_tol"], tol)
-            if tol > 0:
-                stats["max_ratio"] = max(stats["max_ratio"], du / tol)
-            if du > worst[0]:
-                worst = (du, tol, k)
-            if du > tol:
-                n_fail += 1
-                if n_fail <= 3:
-                    cx.fail(nm, f"MPC u[{k}] (replay of synth's y through the checker's law, QP by "
-                                f"{'exact active set / CLARABEL' if viol > 1e-12 else 'unconstrained minimiser'})",
-                            uk, us[k],
-                            f"|diff| {du:.3g} V > tol {tol:.3g} V", label="synth's CSV")
-        xa = law.advance(xf, us[k])
-        u_prev = us[k]
+            tol[k] += law.osqp_tolerance(U, x0, s_, u_prev, settings)
+        u0[k] = float(U[0])
+        plan = (int(k), U)
+    uk = np.minimum(np.maximum(u0, law.umin), law.umax)
+    du = np.abs(uk - ua)
+    check = np.ones(N, bool)
+    check[[k for k in fallback if 0 <= k < N]] = False
+    qp = check & (viol > 1e-12)
+    free = check & ~(viol > 1e-12)
+    if qp.any():
+        stats["qp_du_gt_1e-9"] = stats.get("qp_du_gt_1e-9", 0) + int(np.count_nonzero(du[qp] > 1e-9))
+        stats["qp_max_du"] = max(stats.get("qp_max_du", 0.0), float(du[qp].max()))
+    if free.any():
+        stats["free_max_du"] = max(stats.get("free_max_du", 0.0), float(du[free].max()))
+    worst = (0.0, 0.0, -1)
+    if check.any():
+        stats["max_du"] = max(stats["max_du"], float(du[check].max()))
+        stats["max_tol"] = max(stats["max_tol"], float(tol[check].max()))
+        pos = check & (tol > 0)
+        if pos.any():
+            stats["max_ratio"] = max(stats["max_ratio"], float((du[pos] / tol[pos]).max()))
+        dd = np.where(check, du, -1.0)
+        kw = int(np.argmax(dd))
+        if dd[kw] > 0.0:
+            worst = (float(du[kw]), float(tol[kw]), kw)
+    bad = np.flatnonzero(check & (du > tol))
+    for k in bad[:3]:
+        cx.fail(nm, f"MPC u[{k}] (replay of synth's y through the checker's law, QP by "
+                    f"{'exact active set / CLARABEL' if viol[k] > 1e-12 else 'unconstrained minimiser'})",
+                float(uk[k]), us[k], f"|diff| {du[k]:.3g} V > tol {tol[k]:.3g} V", label="synth's CSV")
+    n_fail = int(bad.size)
     _record("MPC replay u (V)", worst[0], 0.0, cx.name, f"{nm} sample {worst[2]} (tol {worst[1]:.3g})")
     if n_fail > 3:
         cx.problem(nm, f"MPC replay: {n_fail} samples in all outside the tolerance")
     return n_fail
+
+
+def _replay_qp(cx: _Ctx, nm: str, law: MPCLaw, x0, s: float, u_prev: float, U, plan_guess, settings: dict,
+               qp_budget: int, stats: dict, k: int) -> tuple:
+    """The plan of a replayed sample whose unconstrained plan ``U`` misses a bound, and its tolerance beyond the
+    unconstrained map's rounding: the exact active-set solution (certified by its KKT conditions: the unique
+    minimiser), cross-checked by CLARABEL at every QP sample of the first scenario where a bound is active (up
+    to the budget), then at every 10th, and the reference wherever the active set finds no KKT point."""
+    Ua = law.qp_active_set(x0, s, u_prev, plan_guess if plan_guess is not None else np.clip(U, law.umin, law.umax))
+    stats["qp_seen"] = stats.get("qp_seen", 0) + 1
+    full = stats.get("clarabel_every_sample_of") in (None, nm) and stats["budget_used"] < qp_budget
+    use_cl = full or Ua is None or stats["qp_seen"] % 10 == 0
+    if full:
+        stats["clarabel_every_sample_of"] = nm
+    # CLARABEL stops at 1e-12 gap/feasibility: its own error is bounded like OSQP's with
+    # eps_abs = eps_rel = 1e-10 (100 x its tolerances, for cvxpy's rescaling)
+    cl_tol = None
+    if use_cl:
+        Uc = law.qp_clarabel(x0, s, u_prev)
+        stats["budget_used"] += 1
+        stats["clarabel"] += 1
+        cl_tol = law.osqp_tolerance(Uc, x0, s, u_prev, {"eps_abs": 1e-10, "eps_rel": 1e-10})
+        if Ua is not None:
+            # self-test of the active set: each solution's distance to the unique minimiser is
+            # bounded by its own residual (MPCLaw.error_bound, a proof, no solver tolerance trusted)
+            dac = abs(float(Ua[0] - Uc[0]))
+            gap, rgap = law.optimality_gap(Ua, x0, s, u_prev)
+            eb = law.distance_bound(Ua, Uc, x0, s, u_prev)
+            stats["max_as_vs_clarabel"] = max(stats["max_as_vs_clarabel"], dac)
+            stats["max_selftest_bound"] = max(stats.get("max_selftest_bound", 0.0), eb)
+            stats["max_selftest_ratio"] = max(stats.get("max_selftest_ratio", 0.0), dac / eb if eb > 0 else
+                                              (0.0 if dac == 0 else math.inf))
+            stats["max_as_vs_clarabel_over_cl_tol"] = max(stats.get("max_as_vs_clarabel_over_cl_tol", 0.0),
+                                                          dac / cl_tol if cl_tol > 0 else math.inf)
+            if gap > rgap:
+                cx.problem(nm, f"checker self-test at sample {k}: the active-set solution's Frank-Wolfe gap "
+                               f"{gap:.3g} exceeds its rounding {rgap:.3g}: it is not the QP's minimiser")
+            if dac > eb:
+                cx.problem(nm, f"checker self-test at sample {k}: active-set and CLARABEL u_0 differ by "
+                               f"{dac:.3g} V > {eb:.3g} V, the bound their objective values prove")
+            elif dac > cl_tol:
+                # CLARABEL's termination tolerances apply to cvxpy's equilibrated conic form and
+                # prove no bound on u_0; the estimate cl_tol is information (the replay against
+                # synth's OSQP, ~1e-12 V, is the tight cross-check of the active-set solutions)
+                stats["clarabel_beyond_estimate"] = stats.get("clarabel_beyond_estimate", 0) + 1
+                if stats["clarabel_beyond_estimate"] == 1:
+                    cx.report.notes.append(
+                        f"{nm} sample {k}: CLARABEL's u_0 is {dac:.3g} V from the KKT-certified active-set "
+                        f"solution, beyond the estimate {cl_tol:.3g} V of its accuracy (within the proven "
+                        f"{eb:.3g} V)")
+    extra = 0.0
+    if Ua is not None:
+        stats["active_set"] += 1
+        U = Ua
+    else:
+        U = Uc
+        extra += cl_tol
+    return U, extra + law.osqp_tolerance(U, x0, s, u_prev, settings)
 
 
 def _replay_l1(law: MPCLaw) -> tuple:

@@ -9,14 +9,23 @@ from __future__ import annotations
 
 import pytest
 
+import json
+
 from .checker import DIFFS, certificate_files, check_certificate, diff_summary
+
+
+def _is_mpc(path) -> bool:
+    return json.loads(path.read_text(encoding="utf-8"))["controller"].get("type") == "mpc"
+
 
 # the MPC certificates (their QP replays take most of the checker's time) are checked by
 # test_certificates_mpc.py, a file of its own so that the two test processes share the work
-CERTS = [p for p in certificate_files() if "-mpc" not in p.stem and not p.stem.endswith("-robust")]
-MPC_CERTS = [p for p in certificate_files() if "-mpc" in p.stem]
-# the -robust certificates (300 members and their design members each) by test_certificates_robust.py, likewise
-ROBUST_CERTS = [p for p in certificate_files() if p.stem.endswith("-robust") and "-mpc" not in p.stem]
+CERTS = [p for p in certificate_files() if not _is_mpc(p) and not p.stem.endswith("-robust")]
+MPC_CERTS = [p for p in certificate_files() if _is_mpc(p) and not p.stem.endswith("-robust")]
+# the -robust certificates (three sets of members and their design members each) by test_certificates_robust.py,
+# likewise; an MPC among them apart, because its replay needs synth's trajectories
+ROBUST_CERTS = [p for p in certificate_files() if p.stem.endswith("-robust") and not _is_mpc(p)]
+MPC_ROBUST_CERTS = [p for p in certificate_files() if p.stem.endswith("-robust") and _is_mpc(p)]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -28,7 +37,8 @@ def _summary(tmp_path_factory):
 
 
 def test_there_are_certificates():
-    assert CERTS and len(CERTS) + len(MPC_CERTS) + len(ROBUST_CERTS) == len(certificate_files()), \
+    assert CERTS and len(CERTS) + len(MPC_CERTS) + len(ROBUST_CERTS) + len(MPC_ROBUST_CERTS) == \
+        len(certificate_files()), \
         "no certificates in controllers/"
 
 

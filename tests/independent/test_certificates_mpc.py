@@ -20,16 +20,21 @@ from .checker import DIFFS, ROOT, check_certificate
 from .test_certificates import MPC_CERTS
 
 
-@pytest.fixture(scope="module")
-def trajectories(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("mpc-csv")
-    specs = [json.loads(p.read_text(encoding="utf-8"))["spec"] for p in MPC_CERTS]
+def synth_csvs(certs: list, out: Path, *options: str) -> Path:
+    """synth's per-scenario CSVs of the locks ``certs``, from one ``synth verify SPECS --out OUT [options]``."""
+    specs = [json.loads(p.read_text(encoding="utf-8"))["spec"] for p in certs]
     exe = Path(sys.executable).parent / "synth"
-    cmd = ([str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]) + ["verify", *specs, "--out", str(out)]
+    cmd = ([str(exe)] if exe.exists() else [sys.executable, "-m", "synth.cli"]) + ["verify", *specs, "--out", str(out),
+                                                                                  *options]
     env = {k: v for k, v in os.environ.items() if k != "SYNTH_PLANTS"}
     p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env=env, check=False)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     return out
+
+
+@pytest.fixture(scope="module")
+def trajectories(tmp_path_factory) -> Path:
+    return synth_csvs(MPC_CERTS, tmp_path_factory.mktemp("mpc-csv"))
 
 
 def test_there_are_mpc_certificates():

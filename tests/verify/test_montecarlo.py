@@ -91,3 +91,74 @@ def test_verify_compares_a_recorded_gain_interval_and_accepts_a_certificate_with
         now, {"gain_interval": dict(now["gain_interval"], set_range_proven_stable=False)})[0]
     assert _gain_interval_changes(dict(now, gain_interval=dict(now["gain_interval"], high=float("inf"))),
                                   {"gain_interval": dict(now["gain_interval"], high="inf")}) == []
+
+
+@pytest.fixture(scope="module")
+def recorded_lock():
+    """ipmc3-force-robust (a PID over three sets of 50 members), its problem and its committed design."""
+    problem = load_problem("specs/ipmc3-force-robust.yaml")
+    cert = json.load(open("controllers/ipmc3-force-robust.json"))
+    return problem, design_from_certificate(cert, problem), cert
+
+
+def _recorded(recorded_lock, edit=None):
+    import copy
+    from synth.lock import VERIFY_REL_TOL
+    from synth.verify.montecarlo import recorded_uncertainty
+    problem, design, cert = recorded_lock
+    unc = copy.deepcopy(cert["verification"]["uncertainty"])
+    if edit is not None:
+        edit(unc)
+    return recorded_uncertainty(problem, design, unc, VERIFY_REL_TOL), cert["verification"]["uncertainty"]
+
+
+def test_the_reports_derived_from_recorded_members_are_the_recorded_ones(recorded_lock, same_numbers):
+    (reports, problems), recorded = _recorded(recorded_lock)
+    assert problems == []
+    assert [r["name"] for r in reports] == [u["name"] for u in recorded] and len(reports) == 3
+    for rep, u in zip(reports, recorded):
+        assert (rep["passed_members"], rep["samples"], rep["passed"]) == (u["passed_members"], u["samples"], u["passed"])
+        same_numbers(rep["fraction_lower_bound"], u["fraction_lower_bound"])
+        assert rep["worst_member"]["member"] == u["worst_member"]["member"]
+    same_numbers(reports[0]["gain_interval"]["high"], recorded[0]["gain_interval"]["high"])  # computed again
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda u: u[0]["members"][3]["num"].__setitem__(0, u[0]["members"][3]["num"][0] * 1.001),
+     "gain-20pct: member ipmc3-force~gain[3]x"),
+    (lambda u: u[1]["members"][7].__setitem__("dc_gain", u[1]["members"][7]["dc_gain"] * 1.01), "dc_gain"),
+    (lambda u: u[2]["members"].pop(5), "rounding-4digits: the recorded members are not those the spec's seed draws"),
+    (lambda u: u[0]["members"][10].__setitem__("passed", False), "gain-20pct: the recorded fraction is not"),
+    (lambda u: u[1].__setitem__("fraction_lower_bound", u[1]["fraction_lower_bound"] - 1e-4),
+     "time-constant-20pct: the recorded fraction_lower_bound"),
+    (lambda u: u[0].__setitem__("worst_member", u[0]["members"][0]) if u[0]["worst_member"]["member"] !=
+     u[0]["members"][0]["member"] else u[0].__setitem__("worst_member", u[0]["members"][1]),
+     "gain-20pct: the recorded worst_member is not"),
+    (lambda u: u[2]["requirement"].__setitem__("passed", not u[2]["requirement"]["passed"]),
+     "rounding-4digits: the recorded requirement is not"),
+    (lambda u: u.pop(1), "uncertainty set time-constant-20pct is not in the certificate"),
+], ids=["member-num", "member-dc-gain", "member-dropped", "member-verdict", "bound", "worst-member", "requirement",
+        "set-dropped"])
+def test_an_edited_record_of_members_is_found_without_simulating_them(recorded_lock, edit, expected):
+    (_, problems), _ = _recorded(recorded_lock, edit)
+    assert any(expected in m for m in problems), problems
+
+
+def test_a_lock_check_on_recorded_members_finds_a_member_verdict_edited_with_its_counts(recorded_lock):
+    """An edit that keeps the set's own numbers consistent (a member failed, the count, fraction and bound with it)
+    is still found: the breakdown and worst member derive from the members, and the verdict from the bound."""
+    import copy
+    from synth.lock import check_certificate
+    problem, _, cert = recorded_lock
+    bad = copy.deepcopy(cert)
+    u = bad["verification"]["uncertainty"][0]
+    u["members"][10]["passed"] = False
+    u["passed_members"] -= 1
+    u["fraction"] = u["passed_members"] / u["samples"]
+    u["fraction_lower_bound"] = u["requirement"]["value"] = clopper_pearson_lower(u["passed_members"], u["samples"])
+    res = check_certificate(problem, bad, members="recorded")
+    assert not res.ok and res.members == "recorded"
+    assert any("gain-20pct: the recorded worst_member is not" in m for m in res.messages), res.messages
+    assert check_certificate(problem, cert, ver=res.verification, members="recorded").ok
+    with pytest.raises(ValueError, match="members must be"):
+        check_certificate(problem, cert, ver=res.verification, members="sampled")

@@ -1,0 +1,39 @@
+"""One test per committed -robust MPC certificate: the independent checker must agree with every number in it.
+
+The -robust MPC part of test_certificates_robust.py, in a file of its own so that ``make test``'s two processes,
+which take the suite a file at a time, share the work. An MPC's replay (its QP law on synth's trajectories of the
+design members' scenarios) needs synth's CSVs: ``synth verify --recorded-members --out`` writes them after
+verifying the design and its design members again, without the Monte-Carlo of its members (each saturated sample
+a QP; ``make compile`` re-runs that Monte-Carlo). The checker derives the members' loops and every recorded count
+and bound itself either way.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from .checker import DIFFS, check_certificate
+from .test_certificates import MPC_ROBUST_CERTS
+from .test_certificates_mpc import synth_csvs
+
+
+def test_there_is_a_robust_mpc_certificate():
+    assert MPC_ROBUST_CERTS
+
+
+@pytest.fixture(scope="module")
+def mpc_trajectories(tmp_path_factory) -> Path:
+    return synth_csvs(MPC_ROBUST_CERTS, tmp_path_factory.mktemp("mpc-robust-csv"), "--recorded-members")
+
+
+@pytest.mark.parametrize("cert", MPC_ROBUST_CERTS, ids=[p.stem for p in MPC_ROBUST_CERTS])
+def test_mpc_certificate(cert, mpc_trajectories):
+    traj = mpc_trajectories / Path(json.loads(cert.read_text(encoding="utf-8"))["spec"]).stem
+    assert any(traj.glob("*.csv")), traj
+    report = check_certificate(cert, trajectory_dir=traj)
+    assert report.ok
+    for note in report.notes:
+        print(f"{cert.name}: note: {note}")
+    assert DIFFS
