@@ -41,12 +41,17 @@ def test_there_are_mpc_certificates():
     assert MPC_CERTS
 
 
-@pytest.mark.parametrize("cert", MPC_CERTS, ids=[p.stem for p in MPC_CERTS])
-def test_certificate(cert, trajectories):
-    traj = trajectories / Path(json.loads(cert.read_text(encoding="utf-8"))["spec"]).stem
+def check_replayed(cert: Path, csvs: Path) -> None:
+    """The checker on the MPC lock ``cert``, replaying synth's CSVs of its spec from ``csvs`` (:func:`synth_csvs`)."""
+    traj = csvs / Path(json.loads(cert.read_text(encoding="utf-8"))["spec"]).stem
     assert any(traj.glob("*.csv")), traj
     report = check_certificate(cert, trajectory_dir=traj)
     assert report.ok
     for note in report.notes:
         print(f"{cert.name}: note: {note}")
     assert DIFFS  # every check records what it compared
+
+
+@pytest.mark.parametrize("cert", MPC_CERTS, ids=[p.stem for p in MPC_CERTS])
+def test_certificate(cert, trajectories):
+    check_replayed(cert, trajectories)

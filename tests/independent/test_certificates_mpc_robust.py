@@ -9,14 +9,12 @@ and bound itself either way.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
 
-from .checker import DIFFS, check_certificate
 from .test_certificates import MPC_ROBUST_CERTS
-from .test_certificates_mpc import synth_csvs
+from .test_certificates_mpc import check_replayed, synth_csvs
 
 
 def test_there_is_a_robust_mpc_certificate():
@@ -30,10 +28,4 @@ def mpc_trajectories(tmp_path_factory) -> Path:
 
 @pytest.mark.parametrize("cert", MPC_ROBUST_CERTS, ids=[p.stem for p in MPC_ROBUST_CERTS])
 def test_mpc_certificate(cert, mpc_trajectories):
-    traj = mpc_trajectories / Path(json.loads(cert.read_text(encoding="utf-8"))["spec"]).stem
-    assert any(traj.glob("*.csv")), traj
-    report = check_certificate(cert, trajectory_dir=traj)
-    assert report.ok
-    for note in report.notes:
-        print(f"{cert.name}: note: {note}")
-    assert DIFFS
+    check_replayed(cert, mpc_trajectories)
