@@ -160,6 +160,12 @@ _AMP_SPEC = importlib.util.spec_from_file_location("_independent_amplitude", Pat
 amplitude = importlib.util.module_from_spec(_AMP_SPEC)
 _AMP_SPEC.loader.exec_module(amplitude)
 amplitude._CHECKER = sys.modules[__name__]  # its loop simulator, step metrics and scenario type are the checker's
+# the MPC law's observer on recorded signals and its closed loop between the QP samples, compiled: the sibling module
+_MK_SPEC = importlib.util.spec_from_file_location("_independent_mpc_kernels", Path(__file__).with_name("mpc_kernels.py"))
+mpc_kernels = importlib.util.module_from_spec(_MK_SPEC)
+sys.modules.setdefault(_MK_SPEC.name, mpc_kernels)  # numba's cache rebuilds a kernel's module by its name
+_MK_SPEC.loader.exec_module(sys.modules[_MK_SPEC.name])
+mpc_kernels = sys.modules[_MK_SPEC.name]
 
 __all__ = ["ROOT", "RTOL", "ATOL", "CertificateMismatch", "CheckReport", "check_certificate", "certificate_files",
            "quantity", "build_plant", "PlantModel", "read_spec", "SpecData", "Controller", "controller_from_cert",
@@ -1577,6 +1583,7 @@ class MPCLaw:
         self.cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
         self.Kx_abs, self.Ks_abs, self.Kp_abs = np.abs(self.Kx), np.abs(self.Ks), np.abs(self.Kp)
         self._cvx = None
+        self._l1 = None  # the replay's impulse-response l1 norms (_replay_l1), once per law
 
     # --- pieces of one sample
     def filter(self, xa: np.ndarray, ym: float) -> np.ndarray:
@@ -1830,9 +1837,16 @@ def read_csv(path) -> dict:
         rows = list(rd)
     cols: dict = {h: [float(r[i]) for r in rows if i < len(r)] for i, h in enumerate(head)}
 
-    def sig(v: str) -> int:  # significant digits of one printed number
+    def sig(v: str) -> int:  # significant digits of one printed number (at most its length)
         return len(v.lstrip("+-").lower().split("e")[0].replace(".", "").lstrip("0").rstrip("0"))
-    digits = max([1] + [sig(r[i]) for i, h in enumerate(head) if h in ("y", "u") for r in rows if i < len(r)])
+    # the most digits: the strings longest first, until none left can carry more than found
+    texts = sorted((r[i] for i, h in enumerate(head) if h in ("y", "u") for r in rows if i < len(r)), key=len,
+                   reverse=True)
+    digits = 1
+    for v in texts:
+        if len(v) <= digits:
+            break
+        digits = max(digits, sig(v))
     cols["digits"] = digits
     if len(_CSV_CACHE) >= 4:
         _CSV_CACHE.pop(next(iter(_CSV_CACHE)))
@@ -4659,12 +4673,8 @@ def _replay(cx: _Ctx, nm: str, sc: ScenarioSpec, law: MPCLaw, ys, us, fallback: 
     stats.setdefault("budget_used", 0)
     ym = np.asarray(ys, float)[:N] + np.asarray(sc.noise, float)[:N]
     ua = np.asarray(us, float)[:N]
-    XF = np.empty((N, n + 1))
-    xa = np.zeros(n + 1)
-    for k in range(N):  # the observer on synth's measurements and applied voltages (law.filter, law.advance)
-        xf = law.filter(xa, ym[k])
-        XF[k] = xf
-        xa = law.advance(xf, ua[k])
+    # the observer on synth's measurements and applied voltages (law.filter, law.advance), compiled
+    XF = mpc_kernels.observer_run(law.Aa, law.Ba, law.Ca, law.M, ym, ua)
     X0 = XF[:, :n]
     S = np.asarray(sc.r, float)[:N] - XF[:, n]
     UP = np.concatenate([[0.0], ua[:-1]])  # u_prev: the previous applied voltage (0 at rest)
@@ -4786,7 +4796,14 @@ def _replay_qp(cx: _Ctx, nm: str, law: MPCLaw, x0, s: float, u_prev: float, U, p
 
 
 def _replay_l1(law: MPCLaw) -> tuple:
-    """l1 norms of u_0's impulse responses to y and to the applied u in the replay (unconstrained law)."""
+    """l1 norms of u_0's impulse responses to y and to the applied u in the replay (unconstrained law); computed
+    once per law (every scenario of a certificate replays the same one)."""
+    if law._l1 is None:
+        law._l1 = _impulse_l1(law)
+    return law._l1
+
+
+def _impulse_l1(law: MPCLaw) -> tuple:
     n = law.n
     E = np.eye(n + 1) - np.outer(law.M, law.Ca)
     kf = np.concatenate([law.Kx[0], [-law.Ks[0]]])
@@ -4810,26 +4827,38 @@ def _replay_l1(law: MPCLaw) -> tuple:
 
 
 def _mpc_closed_loop(law: MPCLaw, pm: PlantModel, sc: ScenarioSpec, spec: SpecData, fallback: set) -> tuple:
-    """Closed loop with the checker's law: exact QP (KKT-certified active set, CLARABEL if that fails)."""
+    """Closed loop with the checker's law: exact QP (KKT-certified active set, CLARABEL if that fails).
+
+    The samples whose unconstrained plan meets no bound run compiled (:func:`mpc_kernels.free_run`); each other
+    sample is solved here, in the order of the loop.
+    """
     a, beta, Dp = observable_form(pm.num, pm.den)
     n_p = len(a)
-    x = [0.0] * n_p
-    xa = np.zeros(law.n + 1)
-    u_prev = 0.0
+    N = sc.N
+    x = np.zeros(n_p)
+    a_, beta_ = np.asarray(a, float).reshape(n_p), np.asarray(beta, float).reshape(n_p)
+    m = law.n + 1
+    state = np.zeros(m + 2)  # [xa, u_prev, ambiguous samples]
     plan = np.zeros(law.N)
-    Y, Uo, UC = [], [], []
+    r, dist, noise = (np.asarray(v, float)[:N] for v in (sc.r, sc.d, sc.noise))
+    Y, Uo = np.zeros(N), np.zeros(N)
+    slew_ts = -1.0 if law.slew is None else law.slew * law.Ts
     qp_samples = 0
-    ambiguous = 0
-    for k in range(sc.N):
-        y0 = x[0] if n_p else 0.0
-        y = y0 + sc.d[k]
-        ym = y + sc.noise[k]
-        xf = law.filter(xa, ym)
-        x0, s = xf[:law.n], sc.r[k] - xf[law.n]
+    k = 0
+    while k < N:
+        k = mpc_kernels.free_run(k, r, dist, noise, a_, beta_, x, law.Aa, law.Ba, law.Ca, law.M, law.Kx, law.Ks,
+                                 law.Kp, law.umin, law.umax, slew_ts, state, plan, Y, Uo)
+        if k >= N:
+            break
+        # a sample whose unconstrained plan meets a bound: its QP (or, within 1e-12 of a bound, the clip)
+        xa, u_prev = state[:m].copy(), float(state[m])
+        y = (float(x[0]) if n_p else 0.0) + float(dist[k])
+        xf = law.filter(xa, y + float(noise[k]))
+        x0, s = xf[:law.n], float(r[k]) - xf[law.n]
         U = law.unconstrained(x0, s, u_prev)
         viol = law.violation(U, u_prev)
         if abs(viol - 1e-12) < 1e-9:
-            ambiguous += 1
+            state[m + 1] += 1
         if viol > 1e-12:
             qp_samples += 1
             if k in fallback:
@@ -4838,17 +4867,17 @@ def _mpc_closed_loop(law: MPCLaw, pm: PlantModel, sc: ScenarioSpec, spec: SpecDa
                 Ua = law.qp_active_set(x0, s, u_prev, np.clip(plan, law.umin, law.umax))
                 U = Ua if Ua is not None else law.qp_clarabel(x0, s, u_prev)
         u = min(max(float(U[0]), law.umin), law.umax)
-        plan = U
+        plan[:] = U
         # plant update (observable form), y uses no feedthrough (MPC needs a strictly proper plant)
         if n_p:
-            xo = x[0]
-            x = [-a[i] * xo + (x[i + 1] if i + 1 < n_p else 0.0) + beta[i] * u for i in range(n_p)]
-        xa = law.advance(xf, u)
-        u_prev = u
-        Y.append(y)
-        Uo.append(u)
-        UC.append(u)
-    return Y, Uo, UC, qp_samples, ambiguous
+            xo = float(x[0])
+            x[:] = [-a_[i] * xo + (x[i + 1] if i + 1 < n_p else 0.0) + beta_[i] * u for i in range(n_p)]
+        state[:m] = law.advance(xf, u)
+        state[m] = u
+        Y[k], Uo[k] = y, u
+        k += 1
+    Y, Uo = Y.tolist(), Uo.tolist()
+    return Y, Uo, list(Uo), qp_samples, int(state[m + 1])
 
 
 def _mpc_metric_tolerances(sc: ScenarioSpec, spec: SpecData, y, u, csv_y, csv_u, law: MPCLaw, cert: str = "") -> dict:
