@@ -10,6 +10,8 @@ the lock was written fails every item with "spec changed since the lock was writ
 recompile"; an invalid spec is one failed item with its file:line, not a collection error.
 The lock of ``specs/x.yaml`` is ``controllers/x.json`` of the spec's project root (the
 nearest directory above it with a ``pyproject.toml``), or of ``--synth-controllers DIR``.
+``--synth-recorded-members`` checks the uncertainty sets by their recorded members, as ``synth verify
+--recorded-members`` does (:func:`synth.verify.montecarlo.recorded_uncertainty`).
 """
 from __future__ import annotations
 
@@ -26,6 +28,9 @@ def pytest_addoption(parser):
                 help="collect synth spec files (*.yaml) as tests: each committed lock re-verified")
     g.addoption("--synth-controllers", default=None, metavar="DIR",
                 help="directory of the lock certificates (default: controllers/ of each spec's project root)")
+    g.addoption("--synth-recorded-members", action="store_true", default=False,
+                help="check the uncertainty sets' recorded members instead of simulating each again (as synth "
+                     "verify --recorded-members)")
 
 
 def _is_spec(path: Path) -> bool:
@@ -98,7 +103,9 @@ class SpecFile(pytest.File):
         """The re-verification of the lock, done once for every item of this spec."""
         if self._check is None:
             from .lock import check_certificate
-            self._check = check_certificate(self.problem, self.cert)
+            members = "recorded" if self.config.getoption("synth_recorded_members") else "simulated"
+            # as synth verify: no step times are read, so an MPC runs its compiled loop
+            self._check = check_certificate(self.problem, self.cert, members=members, timed=False)
         return self._check
 
 

@@ -78,3 +78,26 @@ def test_what_broke_is_named_a_tightened_spec_a_lock_that_fails_and_an_invalid_s
     broken = [ln for ln in fails if "broken.yaml" in ln]
     assert len(broken) == 1 and "broken.yaml:2:1" in out and "did you mean 'controller'" in out, out
     assert "error" not in out.splitlines()[-1], out  # failed items, not a collection error
+
+
+def test_recorded_members_check_the_sets_record_without_simulating_them(tmp_path):
+    """A robust spec's lock with one member's model edited: --synth-recorded-members names that member (no member is
+    simulated), beside an untouched copy that passes."""
+    root = tmp_path / "robust"
+    (root / "specs").mkdir(parents=True)
+    (root / "controllers").mkdir()
+    (root / "pyproject.toml").write_text('[project]\nname = "fingers"\nversion = "0.1.0"\n')
+    text = (ROOT / "specs" / "ipmc3-force-robust.yaml").read_text()
+    lock = json.loads((ROOT / "controllers" / "ipmc3-force-robust.json").read_text())
+    for stem in ("good", "edited"):
+        (root / "specs" / f"{stem}.yaml").write_text(text)
+    for part in ("specs/ipmc3-force-pid.yaml", "controllers/ipmc3-force-pid.json"):  # its nominal design
+        shutil.copy(ROOT / part, root / part)
+    (root / "controllers" / "good.json").write_text(json.dumps(dict(lock, spec="specs/good.yaml")))
+    member = lock["verification"]["uncertainty"][0]["members"][2]
+    member["num"][-1] *= 1.001
+    (root / "controllers" / "edited.json").write_text(json.dumps(dict(lock, spec="specs/edited.yaml")))
+    code, out = _pytest(root, "--synth", "--synth-recorded-members", "specs", "-k", "lock", "-rA")
+    assert code == 1, out
+    assert "1 failed, 2 passed" in out, out
+    assert f"member {member['member']}'s recorded num is not the model the spec's seed draws" in out, out
