@@ -34,7 +34,8 @@ from .spec.load import load_problem
 from .verify.montecarlo import recorded_uncertainty, verify_uncertainty
 from .verify.verifier import Verification, objective_value, verify
 
-__all__ = ["LockCheck", "LockDecision", "check_certificate", "stale_reasons", "check_locked", "verify_locked", "read_lock",
+__all__ = ["LockCheck", "LockDecision", "check_certificate", "report_changes", "stale_reasons", "check_locked",
+           "verify_locked", "read_lock",
            "decide_lock", "refreshed_certificate", "changed_numbers", "same_value", "LOCK_MARGIN", "VERIFY_REL_TOL", "VERIFY_ABS_TOL"]
 
 VERIFY_REL_TOL = 1e-6  # a re-simulated requirement value may differ from the recorded one by this much, relative
@@ -162,7 +163,67 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
             msgs += _gain_interval_changes(rep, u0)
-    return LockCheck(not msgs, msgs, ver, cert, why, unc, members if problem.uncertainty else "simulated")
+            msgs += report_changes(rep, u0, compare_members=uncertainty is not None or members == "simulated")
+    mode = "recorded" if members == "recorded" and uncertainty is None and problem.uncertainty else "simulated"
+    return LockCheck(not msgs, msgs, ver, cert, why, unc, mode)
+
+
+# text that prints numbers (to a few digits): a recomputed number may print differently; the numbers are compared
+_PRINTED = frozenset({"failures", "statement", "proven_by"})
+CHANGES_LISTED = 5  # per set, the record's changes named in full (then how many more)
+
+
+def report_changes(report: dict, recorded: dict, compare_members: bool = True) -> list:
+    """How an uncertainty set's recorded entry differs from the report made again (simulated or derived from its
+    recorded members): every field both hold, numbers within the tolerance of ``synth verify``
+    (:data:`VERIFY_REL_TOL` relative to the larger, or :data:`VERIFY_ABS_TOL`), other values exactly; text that
+    prints numbers is left to the numbers. ``compare_members`` False leaves the members out (a report derived
+    from them). A field the report has and the record lacks is of an older certificate, and not compared."""
+    diffs: list = []
+    for key in sorted(set(report) & set(recorded)):
+        if key == "members" and not compare_members:
+            continue
+        _differences(report[key], recorded[key], key, diffs)
+    out = [f"uncertainty {report['name']}: {d}" for d in diffs[:CHANGES_LISTED]]
+    if len(diffs) > CHANGES_LISTED:
+        out.append(f"uncertainty {report['name']}: {len(diffs) - CHANGES_LISTED} more recorded fields differ")
+    return out
+
+
+def _as_number(x):
+    """A number of a report or a certificate as a float (``"inf"``, ``"-inf"``, ``"nan"`` too), else None."""
+    if isinstance(x, bool) or x is None:
+        return None
+    if isinstance(x, (int, float)):
+        return float(x)
+    if isinstance(x, str) and x in ("inf", "-inf", "nan"):
+        return float(x)
+    try:  # numpy scalars
+        return float(x) if hasattr(x, "dtype") else None
+    except (TypeError, ValueError):
+        return None
+
+
+def _differences(now, rec, path: str, out: list) -> None:
+    a, b = _as_number(now), _as_number(rec)
+    if a is not None and b is not None:
+        same = a == b or (math.isnan(a) and math.isnan(b)) or (
+            math.isfinite(a) and math.isfinite(b) and abs(a - b) <= max(VERIFY_REL_TOL * max(abs(a), abs(b)),
+                                                                           VERIFY_ABS_TOL))
+        if not same:
+            out.append(f"{path} is {now!r} now, certificate says {rec!r}")
+    elif isinstance(now, dict) and isinstance(rec, dict):
+        for k in sorted(set(now) & set(rec)):
+            if k not in _PRINTED:
+                _differences(now[k], rec[k], f"{path}.{k}", out)
+    elif isinstance(now, (list, tuple)) and isinstance(rec, list):
+        if len(now) != len(rec):
+            out.append(f"{path} has {len(now)} entries now, certificate {len(rec)}")
+        else:
+            for i, (x, y) in enumerate(zip(now, rec)):
+                _differences(x, y, f"{path}[{i}]", out)
+    elif now != rec:
+        out.append(f"{path} is {now!r} now, certificate says {rec!r}")
 
 
 def with_joined_pool(problem: DesignProblem, cert: dict) -> tuple:

@@ -106,9 +106,9 @@ def test_the_best_ranked_sequence_runs_the_ranking_choice_of_every_loop(family_r
         for sw in f["metrics"]["switches"]:
             # into a PID or an LQR, and into an MPC whose closed form meets no bound there, the take-over is
             # bumpless to rounding; finger 3's MPC takes the retract back over with a plan that meets the 3 V bound,
-            # so its first move is the QP's (its loop's only QP solves), within the sequence's jump limit
+            # so its first move is the QP's (its loop's only QP solves): 2.99 mV, a tenth of the sequence's limit
             qp = (f["metrics"].get("qp") or {}).get(sw["to"], {}).get("qp_solves", 0)
-            assert sw["voltage_jump_V"] < (1e-9 if sw["to_family"] != "mpc" or qp == 0 else 0.05), (f["name"], sw)
+            assert sw["voltage_jump_V"] < (1e-9 if sw["to_family"] != "mpc" or qp == 0 else 5e-3), (f["name"], sw)
         assert all(r["passed"] for r in f["requirements"] if r["name"] == "switch.voltage_jump")
 
 

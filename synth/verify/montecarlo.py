@@ -17,7 +17,6 @@ does not depend on where a chunk ran.
 """
 from __future__ import annotations
 
-import json
 import math
 import uuid
 
@@ -25,7 +24,7 @@ import numpy as np
 
 from ..families import controller_entry, design_from_entry
 from ..families.base import Design
-from ..jsonio import number, to_plain
+from ..jsonio import number
 from ..problem import DesignProblem, unreachable_levels
 from ..requirements import BY_NAME
 
@@ -302,17 +301,17 @@ def verify_uncertainty(problem: DesignProblem, design: Design, executor=None, lo
 
 
 def recorded_uncertainty(problem: DesignProblem, design: Design, recorded: list, rel_tol: float) -> tuple:
-    """The uncertainty reports re-derived from the member summaries a certificate records, without simulating them.
+    """The uncertainty reports derived from the member summaries a certificate records, without simulating them.
 
-    What is checked here is everything about a set but its members' simulations: the members drawn
-    again from the spec's seed must be the recorded ones (names, and coefficients within ``rel_tol``
-    of the largest), each member's DC gain and unreachable levels are recomputed from its model, and
-    the report (pass count, fraction, Clopper-Pearson bound, worst member, failure breakdown, design
-    pool, a gain set's proven interval) is derived again from the recorded summaries, so a caller
-    comparing it with the record finds any edit of a derived number. Whether each recorded member
-    verdict is what the member's simulation gives is what :func:`verify_uncertainty` checks; this is
-    the check for a lock whose Monte-Carlo is too slow to repeat on every test run (an MPC's, whose
-    saturated samples each solve a QP).
+    Each recorded member must be one the spec's seed draws (its name, and coefficients within ``rel_tol``
+    of the largest), with its model's DC gain and unreachable levels, and a summary consistent in itself:
+    ``passed`` a boolean that is true exactly when no failure is listed, a worst relative slack of that sign,
+    and each listed failure's value beyond its limit. The set's report (pass count, fraction, Clopper-Pearson
+    bound, worst member, failure breakdown, design pool, a gain set's proven interval) is then derived from
+    those summaries, for the caller to compare with the recorded one (:func:`synth.lock.check_certificate`
+    does, as it does for a simulated report). Whether each recorded verdict is what the member's simulation
+    gives is what :func:`verify_uncertainty` checks; this is the check for a lock whose Monte-Carlo is too slow
+    to repeat on every test run (an MPC's, whose saturated samples each solve a QP).
 
     Parameters
     ----------
@@ -323,73 +322,89 @@ def recorded_uncertainty(problem: DesignProblem, design: Design, recorded: list,
         The certificate's ``verification.uncertainty`` entries.
     rel_tol : float
         Largest difference of a member coefficient from the one drawn again, relative to the member's largest
-        coefficient magnitude.
+        coefficient magnitude, and of a DC gain from its model's.
 
     Returns
     -------
     reports : list of dict
-        Per set of the spec, in order, the report derived from its recorded members (a set the
-        certificate lacks, or whose recorded members are not the drawn ones, is left out and named in
+        Per set of the spec, in order, the report derived from its recorded members (a set the certificate
+        lacks, or one with an unreadable member or members other than those drawn, is left out and named in
         ``problems``).
     problems : list of str
-        Every disagreement between a recorded member and the one drawn again.
+        Every disagreement between a recorded member and the one drawn again, and every inconsistent summary.
     """
-    from ..plant.uncertainty import member_dc_gain
     by_name = {u.get("name"): u for u in recorded}
     out, msgs = [], []
+    labels = {us.label for us in problem.uncertainty}
+    msgs += [f"uncertainty set {n} of the certificate is not one of the spec's: recompile" for n in by_name
+             if n not in labels]
     for us in problem.uncertainty:
         u0 = by_name.get(us.label)
         if u0 is None:
             msgs.append(f"uncertainty set {us.label} is not in the certificate: recompile")
             continue
-        mem = [_read_member(m) for m in u0.get("members") or []]
+        raw = u0.get("members") or []
+        try:
+            mem = [_read_member(m) for m in raw]
+        except (KeyError, TypeError, ValueError) as exc:
+            msgs.append(f"uncertainty {us.label}: a recorded member is unreadable ({type(exc).__name__}: {exc}): "
+                        "recompile")
+            continue
         names = [m["member"] for m in mem]
         drawn = [p.name for p in us.members]
         if names != drawn:
+            first = next((i for i, (a, b) in enumerate(zip(names, drawn)) if a != b), min(len(names), len(drawn)))
             msgs.append(f"uncertainty {us.label}: the recorded members are not those the spec's seed draws "
-                        f"({len(names)} recorded, {len(drawn)} drawn; first difference at "
-                        f"{next((i for i, (a, b) in enumerate(zip(names, drawn)) if a != b), min(len(names), len(drawn)))})")
+                        f"({len(names)} recorded, {len(drawn)} drawn; first difference at {first})")
             continue
-        for m, p in zip(mem, us.members):
-            for what, got, want in (("num", m["num"], p.num), ("den", m["den"], p.den)):
-                got, want = np.asarray(got, float), np.asarray(want, float)
-                scale = max(float(np.max(np.abs(want))) if want.size else 0.0, 1e-300)
-                if got.shape != want.shape or not np.all(np.abs(got - want) <= rel_tol * scale):
-                    msgs.append(f"uncertainty {us.label}: member {p.name}'s recorded {what} is not the model the "
-                                "spec's seed draws")
-            dc = member_dc_gain(p)
-            if not (dc == m["dc_gain"] or abs(dc - m["dc_gain"]) <= rel_tol * max(abs(dc), 1e-300)):
-                msgs.append(f"uncertainty {us.label}: member {p.name}'s dc_gain {m['dc_gain']:.6g} is not its "
-                            f"model's {dc:.6g}")
-            if m.get("unreachable_levels", []) != _unreachable(problem, p):
-                msgs.append(f"uncertainty {us.label}: member {p.name}'s unreachable levels "
-                            f"{m.get('unreachable_levels')} are not its model's {_unreachable(problem, p)}")
-        rep = _set_report(problem, design, us, mem)
-        # the bound is scipy's beta quantile: a number, compared within rel_tol; the rest is copied or counted
-        close = lambda a, b: abs(a - b) <= rel_tol * max(abs(a), abs(b))  # noqa: E731
-        if not close(rep["fraction_lower_bound"], number(u0.get("fraction_lower_bound"))):
-            msgs.append(f"uncertainty {us.label}: the recorded fraction_lower_bound {u0.get('fraction_lower_bound')} "
-                        f"is not the bound of its members' count ({rep['fraction_lower_bound']:.9g})")
-        for key in ("fraction", "dc_gain_range", "worst_member", "breakdown", "passed", "design_pool"):
-            if _plain(rep.get(key)) != _plain(u0.get(key)):
-                msgs.append(f"uncertainty {us.label}: the recorded {key} is not what its members give")
-        rq, rq0 = rep.get("requirement"), u0.get("requirement")
-        if (rq is None) != (rq0 is None) or rq is not None and (
-                _plain(dict(rq, value=None)) != _plain(dict(rq0, value=None))
-                or not close(rq["value"], number(rq0.get("value")))):
-            msgs.append(f"uncertainty {us.label}: the recorded requirement is not what its members give")
-        out.append(rep)
+        for m, m0, p in zip(mem, raw, us.members):
+            msgs += [f"uncertainty {us.label}: member {p.name}'s {why}"
+                     for why in _member_problems(problem, m, p, rel_tol, listed="failed" in m0)]
+        out.append(_set_report(problem, design, us, mem))
     return out, msgs
 
 
-def _plain(x) -> str:
-    return json.dumps(to_plain(x), sort_keys=True)
+def _member_problems(problem: DesignProblem, m: dict, plant, rel_tol: float, listed: bool = True) -> list:
+    """How recorded member summary ``m`` disagrees with the member ``plant`` drawn again, or with itself
+    (``listed``: the record lists its failures, as every certificate since the failure breakdown does)."""
+    from ..plant.uncertainty import member_dc_gain
+    out = []
+    for what, got, want in (("num", m["num"], plant.num), ("den", m["den"], plant.den)):
+        got, want = np.asarray(got, float), np.asarray(want, float)
+        scale = max(float(np.max(np.abs(want))) if want.size else 0.0, 1e-300)
+        if got.shape != want.shape or not np.all(np.abs(got - want) <= rel_tol * scale):
+            out.append(f"recorded {what} is not the model the spec's seed draws")
+    dc = member_dc_gain(plant)
+    if not (dc == m["dc_gain"] or (math.isfinite(dc) and math.isfinite(m["dc_gain"])
+                                   and abs(dc - m["dc_gain"]) <= rel_tol * abs(dc))):
+        out.append(f"dc_gain {m['dc_gain']:.6g} is not its model's {dc:.6g}")
+    if m.get("unreachable_levels", []) != _unreachable(problem, plant):
+        out.append(f"unreachable levels {m.get('unreachable_levels')} are not its model's "
+                   f"{_unreachable(problem, plant)}")
+    passed, failed, slack = m["passed"], m["failed"], m["worst_relative_slack"]
+    if not isinstance(passed, bool):
+        out.append(f"passed is {passed!r}, not true or false")
+    elif listed and passed == bool(failed):
+        out.append(f"passed is {passed} with {len(failed)} failure(s) listed")
+    elif not math.isnan(slack) and (slack < 0 if passed else slack > 0):
+        out.append(f"worst relative slack {slack:.6g} is not that of a member that {'passes' if passed else 'fails'}")
+    for f in failed:
+        v, lim = f["value"], f["limit"]
+        if f.get("kind") == "max" and v < lim or f.get("kind") == "min" and v > lim:
+            out.append(f"listed failure {f.get('requirement')} {v:.6g} is within its limit {lim:g}")
+    return out
 
 
 def _read_member(m: dict) -> dict:
     """A recorded member summary with its certificate numbers (``"inf"``, ``"-inf"``) read back as floats."""
     m = dict(m)
+    for key in ("member", "passed", "num", "den"):
+        if key not in m:
+            raise KeyError(key)
     for key in ("dc_gain", "worst_relative_slack"):
         m[key] = number(m.get(key))
-    m["failed"] = [dict(f, value=number(f.get("value")), limit=number(f.get("limit"))) for f in m.get("failed") or []]
+    if "failed" in m:
+        m["failed"] = [dict(f, value=number(f.get("value")), limit=number(f.get("limit"))) for f in m["failed"]]
+    else:
+        m["failed"] = []
     return m

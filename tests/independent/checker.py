@@ -128,6 +128,7 @@ import copy
 import csv
 import hashlib
 import importlib.util
+import io
 import json
 import math
 import os
@@ -1808,7 +1809,7 @@ class MPCLaw:
 # ----------------------------------------------------------------------------------------------
 # trajectories written by synth (for MPC replay)
 # ----------------------------------------------------------------------------------------------
-_CSV_CACHE: dict = {}  # the last CSVs read, by (path, size, mtime): each MPC scenario's CSV is read twice in a row
+_CSV_CACHE: dict = {}  # the last CSVs read, by their bytes' digest: each MPC scenario's CSV is read twice in a row
 
 
 def read_csv(path) -> dict:
@@ -1827,14 +1828,13 @@ def read_csv(path) -> dict:
         which round-trips doubles). The caller must not change the lists (a re-read of an unchanged
         file returns the same ones).
     """
-    st = os.stat(path)
-    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    data = Path(path).read_bytes()
+    key = hashlib.sha256(data).hexdigest()
     if key in _CSV_CACHE:
         return _CSV_CACHE[key]
-    with open(path, newline="") as fh:
-        rd = csv.reader(fh)
-        head = next(rd)
-        rows = list(rd)
+    rd = csv.reader(io.StringIO(data.decode("utf-8"), newline=""))
+    head = next(rd)
+    rows = list(rd)
     cols: dict = {h: [float(r[i]) for r in rows if i < len(r)] for i, h in enumerate(head)}
 
     def sig(v: str) -> int:  # significant digits of one printed number (at most its length)
@@ -4707,6 +4707,7 @@ def _replay(cx: _Ctx, nm: str, sc: ScenarioSpec, law: MPCLaw, ys, us, fallback: 
     du = np.abs(uk - ua)
     check = np.ones(N, bool)
     check[[k for k in fallback if 0 <= k < N]] = False
+    check &= ~np.isnan(du)  # as the comparisons of a NaN: neither a failure nor a statistic
     qp = check & (viol > 1e-12)
     free = check & ~(viol > 1e-12)
     if qp.any():

@@ -37,9 +37,9 @@ def _summary(tmp_path_factory):
 
 
 def test_there_are_certificates():
-    assert CERTS and len(CERTS) + len(MPC_CERTS) + len(ROBUST_CERTS) + len(MPC_ROBUST_CERTS) == \
-        len(certificate_files()), \
-        "no certificates in controllers/"
+    """Every kind is committed, and each certificate is checked by exactly one of the four files."""
+    assert CERTS and MPC_CERTS and ROBUST_CERTS and MPC_ROBUST_CERTS, "no certificates of some kind in controllers/"
+    assert sorted(CERTS + MPC_CERTS + ROBUST_CERTS + MPC_ROBUST_CERTS) == certificate_files()
 
 
 @pytest.mark.parametrize("cert", CERTS, ids=[p.stem for p in CERTS])

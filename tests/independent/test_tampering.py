@@ -141,6 +141,9 @@ def test_changed_requirement_verdict(tmp_path):
     assert "phase_margin limit (from the spec): checker 60.0 vs certificate 65.0" in msg, msg
 
 
+# ------------------------------------------------------------------------------------------------
+# requirements and fields of the new certificates
+# ------------------------------------------------------------------------------------------------
 PID2 = "ipmc2-position-pid"      # two-degree-of-freedom PID (b = 1, c = 0), saturating scenario
 LQR = "ipmc1-position-lqr"
 REACH = "ipmc3-position-pid-1mm"  # verdict infeasible_as_expected by the reachability proof

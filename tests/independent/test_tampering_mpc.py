@@ -134,8 +134,3 @@ def test_mpc_osqp_rho_record_must_match_the_scenarios(tmp_path, mpc_traj):
     chosen["qp_iterations_max"] -= 25
     msg = _mpc_fails(tmp_path, cert, mpc_traj, qp_budget=0)
     assert "the chosen rho's qp_iterations_max vs the scenarios'" in msg, msg
-
-
-# ------------------------------------------------------------------------------------------------
-# requirements and fields of the new certificates
-# ------------------------------------------------------------------------------------------------

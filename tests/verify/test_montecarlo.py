@@ -102,14 +102,19 @@ def recorded_lock():
 
 
 def _recorded(recorded_lock, edit=None):
+    """What a lock check on recorded members finds in the edited record: the members' problems and the fields of
+    the reports derived from them that differ from the record (as synth.lock.check_certificate reports them)."""
     import copy
-    from synth.lock import VERIFY_REL_TOL
+    from synth.lock import VERIFY_REL_TOL, report_changes
     from synth.verify.montecarlo import recorded_uncertainty
     problem, design, cert = recorded_lock
     unc = copy.deepcopy(cert["verification"]["uncertainty"])
     if edit is not None:
         edit(unc)
-    return recorded_uncertainty(problem, design, unc, VERIFY_REL_TOL), cert["verification"]["uncertainty"]
+    reports, problems = recorded_uncertainty(problem, design, unc, VERIFY_REL_TOL)
+    by_name = {u["name"]: u for u in unc}
+    changes = [m for r in reports if r["name"] in by_name for m in report_changes(r, by_name[r["name"]], False)]
+    return (reports, problems + changes), cert["verification"]["uncertainty"]
 
 
 def test_the_reports_derived_from_recorded_members_are_the_recorded_ones(recorded_lock, same_numbers):
@@ -123,30 +128,47 @@ def test_the_reports_derived_from_recorded_members_are_the_recorded_ones(recorde
     same_numbers(reports[0]["gain_interval"]["high"], recorded[0]["gain_interval"]["high"])  # computed again
 
 
+def _member(u, i, **edit):
+    u["members"][i].update(edit)
+
+
 @pytest.mark.parametrize("edit, expected", [
     (lambda u: u[0]["members"][3]["num"].__setitem__(0, u[0]["members"][3]["num"][0] * 1.001),
      "gain-20pct: member ipmc3-force~gain[3]x"),
     (lambda u: u[1]["members"][7].__setitem__("dc_gain", u[1]["members"][7]["dc_gain"] * 1.01), "dc_gain"),
     (lambda u: u[2]["members"].pop(5), "rounding-4digits: the recorded members are not those the spec's seed draws"),
-    (lambda u: u[0]["members"][10].__setitem__("passed", False), "gain-20pct: the recorded fraction is not"),
+    (lambda u: _member(u[0], 10, passed=False), "passed is False with 0 failure(s) listed"),
+    (lambda u: _member(u[0], 10, passed=2), "passed is 2, not true or false"),
+    (lambda u: _member(u[0], 10, passed=False, failed=[{"where": "loop", "requirement": "phase_margin",
+                                                        "step": None, "value": 70.0, "limit": 60.0, "unit": "deg",
+                                                        "kind": "min"}], worst_relative_slack=-0.1),
+     "listed failure phase_margin 70 is within its limit 60"),
+    (lambda u: _member(u[1], 0, worst_relative_slack=-0.5), "worst relative slack -0.5 is not that of a member"),
+    (lambda u: u[2]["members"][1].pop("den"), "rounding-4digits: a recorded member is unreadable (KeyError"),
     (lambda u: u[1].__setitem__("fraction_lower_bound", u[1]["fraction_lower_bound"] - 1e-4),
-     "time-constant-20pct: the recorded fraction_lower_bound"),
+     "time-constant-20pct: fraction_lower_bound is"),
+    (lambda u: u[1].__setitem__("fraction_lower_bound", "inf"), "time-constant-20pct: fraction_lower_bound is"),
     (lambda u: u[0].__setitem__("worst_member", u[0]["members"][0]) if u[0]["worst_member"]["member"] !=
      u[0]["members"][0]["member"] else u[0].__setitem__("worst_member", u[0]["members"][1]),
-     "gain-20pct: the recorded worst_member is not"),
+     "gain-20pct: worst_member.member is"),
+    (lambda u: u[0].__setitem__("dc_gain_range", [0.0, 1.0]), "gain-20pct: dc_gain_range[0] is"),
     (lambda u: u[2]["requirement"].__setitem__("passed", not u[2]["requirement"]["passed"]),
-     "rounding-4digits: the recorded requirement is not"),
+     "rounding-4digits: requirement.passed is"),
+    (lambda u: u[0].__setitem__("seed", 2), "gain-20pct: seed is 1 now, certificate says 2"),
     (lambda u: u.pop(1), "uncertainty set time-constant-20pct is not in the certificate"),
-], ids=["member-num", "member-dc-gain", "member-dropped", "member-verdict", "bound", "worst-member", "requirement",
-        "set-dropped"])
+    (lambda u: u.append(dict(u[0], name="gain-30pct")), "uncertainty set gain-30pct of the certificate is not one"),
+], ids=["member-num", "member-dc-gain", "member-dropped", "member-verdict", "member-verdict-not-bool",
+        "member-failure-within-limit", "member-slack-sign", "member-unreadable", "bound", "bound-inf", "worst-member",
+        "dc-gain-range", "requirement", "seed", "set-dropped", "set-added"])
 def test_an_edited_record_of_members_is_found_without_simulating_them(recorded_lock, edit, expected):
     (_, problems), _ = _recorded(recorded_lock, edit)
     assert any(expected in m for m in problems), problems
 
 
 def test_a_lock_check_on_recorded_members_finds_a_member_verdict_edited_with_its_counts(recorded_lock):
-    """An edit that keeps the set's own numbers consistent (a member failed, the count, fraction and bound with it)
-    is still found: the breakdown and worst member derive from the members, and the verdict from the bound."""
+    """A member failed with the set's own numbers made consistent (the count, fraction and bound with it) is found:
+    its summary lists no failure, and the worst member and the breakdown derive from the members. What recorded
+    members cannot show is an edit of all of these together with a plausible failure; the simulated check does."""
     import copy
     from synth.lock import check_certificate
     problem, _, cert = recorded_lock
@@ -158,7 +180,24 @@ def test_a_lock_check_on_recorded_members_finds_a_member_verdict_edited_with_its
     u["fraction_lower_bound"] = u["requirement"]["value"] = clopper_pearson_lower(u["passed_members"], u["samples"])
     res = check_certificate(problem, bad, members="recorded")
     assert not res.ok and res.members == "recorded"
-    assert any("gain-20pct: the recorded worst_member is not" in m for m in res.messages), res.messages
+    assert any("passed is False with 0 failure(s) listed" in m for m in res.messages), res.messages
+    assert any("gain-20pct: worst_member.member is" in m for m in res.messages), res.messages
     assert check_certificate(problem, cert, ver=res.verification, members="recorded").ok
     with pytest.raises(ValueError, match="members must be"):
         check_certificate(problem, cert, ver=res.verification, members="sampled")
+
+
+def test_the_simulated_check_compares_every_recorded_field_of_a_set(recorded_lock):
+    """The default check (every member simulated again) finds edits of a set's derived numbers and of a member's
+    record, not only of the pass count."""
+    import copy
+    from synth.lock import check_certificate
+    problem, _, cert = recorded_lock
+    bad = copy.deepcopy(cert)
+    u = bad["verification"]["uncertainty"][1]
+    u["fraction_lower_bound"] = 0.999
+    u["members"][3]["worst_relative_slack"] = u["members"][3]["worst_relative_slack"] + 0.01
+    res = check_certificate(problem, bad)
+    assert not res.ok and res.members == "simulated"
+    assert any("time-constant-20pct: fraction_lower_bound is" in m for m in res.messages), res.messages
+    assert any("time-constant-20pct: members[3].worst_relative_slack is" in m for m in res.messages), res.messages
