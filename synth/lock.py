@@ -3,8 +3,8 @@
 A lock is pinned like a dependency lock. ``synth verify`` rebuilds the controller from the
 certificate, verifies it again and recomputes the proofs; every recorded requirement value must
 come out the same within :data:`VERIFY_REL_TOL` of the value or of the requirement's limit (or
-:data:`VERIFY_ABS_TOL` absolute, whichever is largest), and the verdict and every uncertainty
-set's pass count exactly. Tolerance relative to the limit as well as to the value, because a
+:data:`VERIFY_ABS_TOL` absolute, whichever is largest), the verdict and every uncertainty
+set's pass count exactly, and every other field of a set's record as :func:`report_changes` compares it. Tolerance relative to the limit as well as to the value, because a
 small value that is a difference of large ones (0.11 % overshoot of a 1 mm step) moves by more
 than 1e-6 of itself when the controller's coefficients move by 1e-10.
 
@@ -99,7 +99,8 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
     is that verification already computed for the same controller in this process); the
     proofs of infeasibility are recomputed; every recorded requirement value must come out
     the same within :data:`VERIFY_REL_TOL` / :data:`VERIFY_ABS_TOL`, the verdict and the pass
-    counts of the uncertainty sets exactly. An MPC certificate whose law is not the embedded OSQP law
+    counts of the uncertainty sets exactly, and the rest of each set's record as :func:`report_changes`
+    says. An MPC certificate whose law is not the embedded OSQP law
     (:func:`synth.families.mpc.embedded_law_problems`: a lock written before the law was OSQP's generated
     code) is refused before anything is re-simulated.
 
@@ -162,7 +163,6 @@ def check_certificate(problem: DesignProblem, cert: dict, ver: Verification | No
             if u0["passed_members"] != rep["passed_members"] or u0["samples"] != rep["samples"]:
                 msgs.append(f"uncertainty {rep['name']}: {rep['passed_members']}/{rep['samples']} members pass now, "
                             f"certificate says {u0['passed_members']}/{u0['samples']}")
-            msgs += _gain_interval_changes(rep, u0)
             msgs += report_changes(rep, u0, compare_members=uncertainty is not None or members == "simulated")
     mode = "recorded" if members == "recorded" and uncertainty is None and problem.uncertainty else "simulated"
     return LockCheck(not msgs, msgs, ver, cert, why, unc, mode)
@@ -240,27 +240,6 @@ def with_joined_pool(problem: DesignProblem, cert: dict) -> tuple:
     if missing:
         return problem, missing
     return replace(problem, design_members=tuple(problem.design_members) + tuple(pool[n] for n in names)), []
-
-
-def _gain_interval_changes(rep: dict, recorded: dict) -> list:
-    """How a gain set's recorded interval of stable plant-gain factors differs from the one found now (none when the
-    certificate records none: it predates the record)."""
-    g0, g = recorded.get("gain_interval"), rep.get("gain_interval")
-    if g0 is None or g is None:
-        return []
-    out = []
-    for end in ("low", "high"):
-        a, b = g0.get(end), g.get(end)
-        a = float(a) if isinstance(a, (str, int, float)) else None
-        b = float(b) if isinstance(b, (int, float)) else None
-        if (a is None) != (b is None) or (a is not None and a != b and not (
-                math.isfinite(a) and math.isfinite(b) and same_value(a, b, 1.0))):
-            out.append(f"uncertainty {rep['name']}: stable plant-gain factors end ({end}) at {b} now, certificate "
-                       f"says {a}")
-    if bool(g0.get("set_range_proven_stable")) != bool(g.get("set_range_proven_stable")):
-        out.append(f"uncertainty {rep['name']}: the set's range proven stable is {g.get('set_range_proven_stable')} "
-                   f"now, certificate says {g0.get('set_range_proven_stable')}")
-    return out
 
 
 def same_value(recorded: float, value: float, limit: float) -> bool:

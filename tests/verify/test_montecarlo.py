@@ -79,18 +79,19 @@ def test_a_gain_set_states_the_proven_interval_of_stable_gain_factors():
 
 
 def test_verify_compares_a_recorded_gain_interval_and_accepts_a_certificate_without_one():
-    from synth.lock import _gain_interval_changes
+    from synth.lock import report_changes
     now = {"name": "g", "gain_interval": {"low": 0.0, "high": 3.9362071321864334, "set_range_proven_stable": True}}
-    assert _gain_interval_changes(now, {"name": "g"}) == []  # recorded before the interval was
+    assert report_changes(now, {"name": "g"}) == []  # recorded before the interval was
     close = dict(now["gain_interval"], high=3.9362071321864334 * (1 + 1e-9))
-    assert _gain_interval_changes(now, {"gain_interval": close}) == []  # within synth verify's tolerance
-    moved = _gain_interval_changes(now, {"gain_interval": dict(now["gain_interval"], high=3.95)})
-    assert moved == ["uncertainty g: stable plant-gain factors end (high) at 3.9362071321864334 now, certificate "
-                     "says 3.95"]
-    assert "proven stable is True now" in _gain_interval_changes(
-        now, {"gain_interval": dict(now["gain_interval"], set_range_proven_stable=False)})[0]
-    assert _gain_interval_changes(dict(now, gain_interval=dict(now["gain_interval"], high=float("inf"))),
-                                  {"gain_interval": dict(now["gain_interval"], high="inf")}) == []
+    assert report_changes(now, {"name": "g", "gain_interval": close}) == []  # within synth verify's tolerance
+    moved = report_changes(now, {"name": "g", "gain_interval": dict(now["gain_interval"], high=3.95)})
+    assert moved == ["uncertainty g: gain_interval.high is 3.9362071321864334 now, certificate says 3.95"]
+    assert "gain_interval.set_range_proven_stable is True now" in report_changes(
+        now, {"name": "g", "gain_interval": dict(now["gain_interval"], set_range_proven_stable=False)})[0]
+    assert report_changes(dict(now, gain_interval=dict(now["gain_interval"], high=float("inf"))),
+                          {"name": "g", "gain_interval": dict(now["gain_interval"], high="inf")}) == []
+    assert report_changes(dict(now, gain_interval=dict(now["gain_interval"], high=float("inf"))),
+                          {"name": "g", "gain_interval": now["gain_interval"]}) != []  # inf is not near 3.94
 
 
 @pytest.fixture(scope="module")
